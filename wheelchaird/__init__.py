@@ -1,0 +1,1 @@
+"""wheelchaird: the intelligent wheelchair controller daemon (fuzzy goal seeking, fuzzy obstacle avoidance, EKF)."""
