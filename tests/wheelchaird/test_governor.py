@@ -1,0 +1,172 @@
+"""The safety governor: limits, non-finite input, and the geometric obstacle stop."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from wheelchaird.governor import Footprint, Governor, GovernorSettings, SonarMount, SweptRegion, echo_arc
+
+FOOTPRINT = Footprint(length=1.1, width=0.65, axle_to_back=0.3)
+TRACK = 0.56
+# the default chair's mounts: left, front, right, rear
+SONARS = [
+    SonarMount(0.75, 0.30, 1.05, 0.26),
+    SonarMount(0.80, 0.0, 0.0, 0.26),
+    SonarMount(0.75, -0.30, -1.05, 0.26),
+    SonarMount(-0.30, 0.0, math.pi, 0.26),
+]
+FAR = [None, None, None, None]
+
+
+def governor(**kw: float) -> Governor:
+    return Governor(GovernorSettings(**kw), FOOTPRINT, TRACK, SONARS)
+
+
+def test_free_command_passes_unchanged() -> None:
+    g = governor()
+    out = g.apply(0.2, 0.15, FAR)
+    assert (out.left_m_s, out.right_m_s) == (0.2, 0.15)
+    assert not out.stopped
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+def test_non_finite_command_gives_zero(bad: float) -> None:
+    g = governor()
+    g.apply(0.2, 0.2, FAR)
+    out = g.apply(bad, 0.1, FAR)
+    assert (out.left_m_s, out.right_m_s) == (0.0, 0.0) and out.stopped
+    out = g.apply(0.1, bad, FAR)
+    assert (out.left_m_s, out.right_m_s) == (0.0, 0.0)
+
+
+def test_non_finite_range_gives_zero() -> None:
+    out = governor().apply(0.1, 0.1, [None, math.nan, None, None])
+    assert (out.left_m_s, out.right_m_s) == (0.0, 0.0) and out.stopped
+
+
+def test_speed_limit_keeps_the_ratio() -> None:
+    g = governor(max_wheel_speed_m_s=0.25, max_accel_m_s2=10.0)
+    out = g.apply(0.5, 0.25, FAR)
+    assert out.left_m_s == pytest.approx(0.25)
+    assert out.right_m_s == pytest.approx(0.125)
+    assert out.reason == "speed limit"
+
+
+def test_acceleration_limit_per_period() -> None:
+    g = governor(max_accel_m_s2=0.1, period_s=1.0)
+    speeds = [g.apply(0.25, -0.25, FAR) for _ in range(4)]
+    assert [round(o.left_m_s, 6) for o in speeds] == [0.1, 0.2, 0.25, 0.25]
+    assert [round(o.right_m_s, 6) for o in speeds] == [-0.1, -0.2, -0.25, -0.25]
+    # deceleration is limited the same way (the board ramps both ways)
+    assert g.apply(0.0, 0.0, FAR).left_m_s == pytest.approx(0.15)
+
+
+@given(
+    st.lists(st.tuples(st.floats(-2, 2), st.floats(-2, 2)), min_size=1, max_size=20),
+)
+def test_output_always_within_limits(commands: list[tuple[float, float]]) -> None:
+    g = governor(max_wheel_speed_m_s=0.25, max_accel_m_s2=0.1)
+    prev = (0.0, 0.0)
+    for left, right in commands:
+        out = g.apply(left, right, FAR)
+        for now, before in zip((out.left_m_s, out.right_m_s), prev):
+            assert abs(now) <= 0.25 + 1e-12
+            assert abs(now - before) <= 0.1 + 1e-12
+        prev = (out.left_m_s, out.right_m_s)
+
+
+def test_front_echo_under_stop_distance_stops_forward_motion() -> None:
+    out = governor().apply(0.2, 0.2, [None, 0.20, None, None])
+    assert out.stopped and (out.left_m_s, out.right_m_s) == (0.0, 0.0)
+    assert "sensor 1" in (out.reason or "")
+
+
+def test_front_echo_beyond_stop_distance_does_not_stop() -> None:
+    out = governor().apply(0.2, 0.2, [None, 0.40, None, None])
+    assert not out.stopped
+
+
+def test_front_echo_does_not_stop_reverse() -> None:
+    out = governor().apply(-0.1, -0.1, [None, 0.10, None, None])
+    assert not out.stopped
+    assert out.left_m_s == pytest.approx(-0.1)
+
+
+def test_rear_echo_stops_reverse_only() -> None:
+    assert governor().apply(-0.1, -0.1, [None, None, None, 0.1]).stopped
+    assert not governor().apply(0.1, 0.1, [None, None, None, 0.1]).stopped
+
+
+def test_door_jamb_beside_the_chair_does_not_stop_it() -> None:
+    # A 0.9 m door: the jamb is 0.45 m from the centre line, 0.125 m beyond the
+    # chair's side. The left sensor (facing 60 degrees left) hears it at
+    # (0.45 - 0.30) / sin(60 deg) = 0.17 m: inside the stop distance, but
+    # outside the corridor the chair sweeps going straight.
+    range_m = (0.45 - 0.30) / math.sin(1.05)
+    assert range_m < 0.25
+    out = governor().apply(0.2, 0.2, [range_m, None, range_m, None])
+    assert not out.stopped
+
+
+def test_side_echo_stops_a_turn_towards_it() -> None:
+    # The same jamb, but now the chair curves to the left: its front edge
+    # sweeps over the echo. Curving right, it moves away.
+    range_m = (0.45 - 0.30) / math.sin(1.05)
+    assert governor().apply(0.1, 0.2, [range_m, None, None, None]).stopped
+    assert not governor().apply(0.2, 0.1, [range_m, None, None, None]).stopped
+
+
+def test_echo_grazing_the_side_stops_a_spin_but_not_straight_travel() -> None:
+    # 5 cm from the left sensor, 60 degrees left: a point just beside the
+    # chair's front-left side, inside the margin band. Going straight it stays
+    # beside; turning on the spot to the left, the side swings into it.
+    assert governor().apply(-0.15, 0.15, [0.05, None, None, None]).stopped
+    assert not governor().apply(0.2, 0.2, [0.05, None, None, None]).stopped
+
+
+def test_spin_with_nothing_near_passes() -> None:
+    assert not governor().apply(-0.15, 0.15, [1.0, 1.0, 1.0, 1.0]).stopped
+
+
+def test_swept_region_forward_is_the_corridor() -> None:
+    region = SweptRegion(FOOTPRINT, TRACK, stop_distance_m=0.25, margin_m=0.05)
+    front = FOOTPRINT.front_x
+    inside = np.array([[front + 0.01, 0.0], [front + 0.24, 0.37], [front + 0.24, -0.37]])
+    outside = np.array([[front + 0.27, 0.0], [front + 0.1, 0.39], [0.3, 0.40], [front + 0.1, -0.40]])
+    assert region.hits(0.2, 0.2, inside).all()
+    assert not region.hits(0.2, 0.2, outside).any()
+
+
+def test_swept_region_on_the_spot_covers_the_corner_arcs() -> None:
+    region = SweptRegion(FOOTPRINT, TRACK, stop_distance_m=0.25, margin_m=0.0)
+    corner = np.array([FOOTPRINT.front_x, FOOTPRINT.width / 2])
+    radius = float(np.hypot(*corner))
+    # turning left (counter-clockwise), the front-left corner moves towards +y
+    ahead = radius * np.array([math.cos(math.atan2(corner[1], corner[0]) + 0.2),
+                               math.sin(math.atan2(corner[1], corner[0]) + 0.2)])
+    beyond = corner * (radius + 0.1) / radius
+    assert region.hits(-0.1, 0.1, ahead[None, :] * 0.97).all()
+    assert not region.hits(-0.1, 0.1, beyond[None, :]).any()
+    # turning right instead, the same corner moves away from that point
+    assert not region.hits(0.1, -0.1, ahead[None, :] * 0.97).any()
+
+
+def test_echo_arc_spans_the_beam() -> None:
+    arc = echo_arc(SONARS[1], 0.5)
+    angles = np.arctan2(arc[:, 1] - SONARS[1].y, arc[:, 0] - SONARS[1].x)
+    assert angles.min() == pytest.approx(-0.26)
+    assert angles.max() == pytest.approx(0.26)
+    assert np.hypot(arc[:, 0] - 0.8, arc[:, 1]) == pytest.approx(np.full(len(arc), 0.5))
+
+
+def test_stop_resets_the_ramp() -> None:
+    g = governor(max_accel_m_s2=0.1)
+    g.apply(0.1, 0.1, FAR)
+    assert g.apply(0.2, 0.2, [None, 0.1, None, None]).stopped
+    out = g.apply(0.25, 0.25, FAR)
+    assert out.left_m_s == pytest.approx(0.1)

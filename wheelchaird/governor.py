@@ -1,0 +1,225 @@
+"""The safety governor: the last stage before the wire, whatever the controller said.
+
+Order of the checks, each on the pair (left, right) in m/s:
+1. anything non-finite (NaN, inf) in the command or in a range that is used: zero;
+2. wheel speed limit: each wheel clipped to +/- max_wheel_speed_m_s, keeping the
+   ratio of the two (so a clipped turn stays the same turn, only slower);
+3. acceleration limit per wheel: the change from the previous command is at
+   most max_accel_m_s2 * period_s, the ramp the CB405 applies itself (its
+   ACCEL_LIMIT), so a command is always one the wheels can follow in a period;
+4. the obstacle stop: zero when a sonar echo could lie inside the region that
+   the footprint sweeps over the next stop_distance_m of its travel along the
+   commanded motion (see `SweptRegion` and docs/safety.md).
+
+A zero command (from 1 or 4) is sent as zero at once: the board ramps the
+wheels down at its ACCEL_LIMIT, and waiting a period to ask for the stop would
+only add a period of travel.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Footprint:
+    """The chair's rectangle in the body frame (x forward, y left, origin mid-axle)."""
+
+    length: float
+    width: float
+    axle_to_back: float
+
+    @property
+    def front_x(self) -> float:
+        return self.length - self.axle_to_back
+
+    @property
+    def back_x(self) -> float:
+        return -self.axle_to_back
+
+    def corners(self) -> np.ndarray:
+        half = self.width / 2.0
+        return np.array(
+            [[self.front_x, half], [self.front_x, -half], [self.back_x, half], [self.back_x, -half]]
+        )
+
+
+@dataclass(frozen=True)
+class SonarMount:
+    """One ranger's pose in the body frame and its beam half-angle (rad)."""
+
+    x: float
+    y: float
+    theta: float
+    half_angle: float
+
+
+@dataclass(frozen=True)
+class GovernorSettings:
+    """The governor's limits (SI units)."""
+
+    max_wheel_speed_m_s: float = 0.25
+    max_accel_m_s2: float = 0.25
+    stop_distance_m: float = 0.25
+    lateral_margin_m: float = 0.05
+    period_s: float = 1.0
+
+
+@dataclass(frozen=True)
+class GovernorResult:
+    """What goes on the wire, and why it differs from what was asked (if it does)."""
+
+    left_m_s: float
+    right_m_s: float
+    reason: str | None = None  # "non-finite", "obstacle sensor <i>", "speed limit", "accel limit"
+    stopped: bool = False
+
+
+# Samples along the beam's arc and along the travel; the arc of a 15 degree
+# half-angle beam at 0.3 m is 16 cm long, so 9 samples are < 2 cm apart, and
+# the swept footprint is tested every stop_distance/16 (< 2 cm) of travel.
+_ARC_SAMPLES = 9
+_TRAVEL_SAMPLES = 16
+_EPS_SPEED = 1e-4
+
+
+class SweptRegion:
+    """The part of the plane the footprint would cover over the next stop distance.
+
+    For a command (v, omega) the chair moves on a circle (or a line). A point p
+    (body frame, now) is hit if, for some time tau in [0, tau_max], p seen from
+    the chair's future pose lies inside the footprint widened sideways by the
+    margin. tau_max is the time in which the fastest point of the footprint
+    travels stop_distance_m. This one rule gives the three cases of the design:
+    straight ahead it is the corridor |y| <= width/2 + margin, front edge <= x <=
+    front edge + stop distance; straight back the same behind the chair; on the
+    spot, the arcs that the corners sweep.
+    """
+
+    def __init__(self, footprint: Footprint, track_m: float, stop_distance_m: float, margin_m: float) -> None:
+        self.footprint = footprint
+        self.track_m = track_m
+        self.stop_distance_m = stop_distance_m
+        self.margin_m = margin_m
+
+    def _inside(self, points: np.ndarray, margin_m: float) -> np.ndarray:
+        fp = self.footprint
+        half = fp.width / 2.0 + margin_m
+        return (
+            (points[..., 0] >= fp.back_x)
+            & (points[..., 0] <= fp.front_x)
+            & (np.abs(points[..., 1]) <= half)
+        )
+
+    def hits(self, left_m_s: float, right_m_s: float, points: np.ndarray) -> np.ndarray:
+        """For each point (N x 2, body frame now), whether the motion would reach it."""
+        points = np.asarray(points, dtype=float).reshape(-1, 2)
+        v = (left_m_s + right_m_s) / 2.0
+        omega = (right_m_s - left_m_s) / self.track_m
+        corners = self.footprint.corners()
+        corners[:, 1] = np.sign(corners[:, 1]) * (np.abs(corners[:, 1]) + self.margin_m)
+        # speed of each corner: |(v - omega*y, omega*x)|; the fastest point of a
+        # rectangle on a rigid motion is one of its corners
+        speeds = np.hypot(v - omega * corners[:, 1], omega * corners[:, 0])
+        fastest = float(speeds.max())
+        if fastest < _EPS_SPEED or len(points) == 0:
+            return np.zeros(len(points), dtype=bool)
+        tau_max = self.stop_distance_m / fastest
+        taus = np.linspace(0.0, tau_max, _TRAVEL_SAMPLES + 1)
+        theta = omega * taus
+        if abs(omega) < 1e-9:
+            xs = v * taus
+            ys = np.zeros_like(taus)
+        else:
+            radius = v / omega
+            xs = radius * np.sin(theta)
+            ys = radius * (1.0 - np.cos(theta))
+        # p in the future body frame: R(-theta) (p - [x, y])
+        dx = points[None, :, 0] - xs[:, None]
+        dy = points[None, :, 1] - ys[:, None]
+        c = np.cos(theta)[:, None]
+        s = np.sin(theta)[:, None]
+        future = np.stack([c * dx + s * dy, -s * dx + c * dy], axis=-1)
+        # Two ways to be hit, each by a point that is not already there now:
+        # the footprint itself reaches it (a contact within the stop distance,
+        # e.g. a corner swinging into a jamb), or the footprint widened by the
+        # margin does (the corridor's clearance). A point beside the chair
+        # inside the margin band stays beside it going straight: not a hit.
+        hit = np.zeros(len(points), dtype=bool)
+        for margin in (0.0, self.margin_m):
+            now = self._inside(points, margin)
+            hit |= self._inside(future, margin).any(axis=0) & ~now
+        return hit
+
+
+def echo_arc(mount: SonarMount, range_m: float, samples: int = _ARC_SAMPLES) -> np.ndarray:
+    """The points (body frame) where an echo at range_m could come from: its arc in the beam."""
+    angles = mount.theta + np.linspace(-mount.half_angle, mount.half_angle, samples)
+    return np.stack([mount.x + range_m * np.cos(angles), mount.y + range_m * np.sin(angles)], axis=-1)
+
+
+class Governor:
+    """Stateful (it remembers the previous command for the acceleration limit)."""
+
+    def __init__(
+        self,
+        settings: GovernorSettings,
+        footprint: Footprint,
+        track_m: float,
+        sonars: Sequence[SonarMount],
+    ) -> None:
+        self.settings = settings
+        self.sonars = list(sonars)
+        self.region = SweptRegion(footprint, track_m, settings.stop_distance_m, settings.lateral_margin_m)
+        self.previous = (0.0, 0.0)
+        # An echo farther than this from its sensor cannot reach the swept region.
+        self._relevant_m = settings.stop_distance_m + footprint.length + footprint.width
+
+    def reset(self, left_m_s: float = 0.0, right_m_s: float = 0.0) -> None:
+        """Forget the ramp (after a stop, a fault or manual driving: start from what the wheels do)."""
+        left = left_m_s if math.isfinite(left_m_s) else 0.0
+        right = right_m_s if math.isfinite(right_m_s) else 0.0
+        self.previous = (left, right)
+
+    def _zero(self, reason: str) -> GovernorResult:
+        self.previous = (0.0, 0.0)
+        return GovernorResult(0.0, 0.0, reason, stopped=True)
+
+    def obstacle(self, left_m_s: float, right_m_s: float, ranges_m: Sequence[float | None]) -> int | None:
+        """The index of a sensor whose echo lies in the swept region, or None."""
+        for index, (mount, range_m) in enumerate(zip(self.sonars, ranges_m)):
+            if range_m is None or range_m > self._relevant_m:
+                continue
+            if self.region.hits(left_m_s, right_m_s, echo_arc(mount, range_m)).any():
+                return index
+        return None
+
+    def apply(self, left_m_s: float, right_m_s: float, ranges_m: Sequence[float | None]) -> GovernorResult:
+        """The command to write this period, given the controller's wish and the latest ranges."""
+        s = self.settings
+        if not (math.isfinite(left_m_s) and math.isfinite(right_m_s)):
+            return self._zero("non-finite command")
+        if any(r is not None and not math.isfinite(r) for r in ranges_m):
+            return self._zero("non-finite range")
+        reason: str | None = None
+        biggest = max(abs(left_m_s), abs(right_m_s))
+        if biggest > s.max_wheel_speed_m_s:
+            scale = s.max_wheel_speed_m_s / biggest
+            left_m_s, right_m_s = left_m_s * scale, right_m_s * scale
+            reason = "speed limit"
+        step = s.max_accel_m_s2 * s.period_s
+        prev_left, prev_right = self.previous
+        limited_left = min(max(left_m_s, prev_left - step), prev_left + step)
+        limited_right = min(max(right_m_s, prev_right - step), prev_right + step)
+        if (limited_left, limited_right) != (left_m_s, right_m_s):
+            reason = "accel limit"
+        left_m_s, right_m_s = limited_left, limited_right
+        blocked = self.obstacle(left_m_s, right_m_s, ranges_m)
+        if blocked is not None:
+            return self._zero(f"obstacle within {s.stop_distance_m:.2f} m of travel (sensor {blocked})")
+        self.previous = (left_m_s, right_m_s)
+        return GovernorResult(left_m_s, right_m_s, reason)
