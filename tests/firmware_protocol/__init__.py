@@ -1,0 +1,1 @@
+"""Tests of the pure wire protocol: CRC, frames, streaming decoders, register maps."""
