@@ -1,0 +1,490 @@
+"""One emulated RS232 line between the master (the daemon) and one board's Modbus slave.
+
+Wire time: a byte the master writes at `t` starts when the transmitter is free
+and arrives `bits_per_char / baud` later (11 bits for 8E1/8O1, 10 for 8N1).
+The board frames requests with the protocol's streaming decoder and by 3.5
+characters of silence (1.75 ms fixed above 19200 baud); it answers after its
+turnaround, and its reply bytes arrive at the master one character time apart.
+The line holds no clock: the emulator asks `next_event_time()` and calls
+`advance(t)` in time order. Faults (`line.faults`) are pluggable objects that
+drop, corrupt, delay, silence or unplug; a board reset empties the line.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Protocol
+
+from firmware_protocol.frames import RequestDecoder
+
+INF = math.inf
+
+# Bytes the master's transmitter and receiver can hold (a UART driver's buffers).
+TX_LIMIT_BYTES = 4096
+RX_LIMIT_BYTES = 4096
+
+
+class FrameHandler(Protocol):
+    """The board side of a line: a Modbus slave answering one framed request."""
+
+    def on_frame(self, raw: bytes, t: float) -> bytes | None: ...
+
+
+@dataclass(frozen=True)
+class LineSettings:
+    """Character format and board timing of one line."""
+
+    baudrate: int = 19200
+    parity: str = "E"
+    bytesize: int = 8
+    stopbits: float = 1
+    turnaround_s: float = 0.005
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.baudrate, int) and self.baudrate > 0):
+            raise ValueError(f"line: baudrate must be a positive integer, got {self.baudrate!r}")
+        if self.parity not in ("N", "E", "O", "M", "S"):
+            raise ValueError(f"line: parity must be one of N, E, O, M, S, got {self.parity!r}")
+        if not self.turnaround_s >= 0.0:
+            raise ValueError(f"line: turnaround_s must be >= 0, got {self.turnaround_s!r}")
+
+    @property
+    def bits_per_char(self) -> float:
+        """Start bit + data bits + parity bit (if any) + stop bits."""
+        return 1 + self.bytesize + (0 if self.parity == "N" else 1) + self.stopbits
+
+    @property
+    def char_time_s(self) -> float:
+        """Seconds one character takes on the wire."""
+        return self.bits_per_char / self.baudrate
+
+    @property
+    def silence_s(self) -> float:
+        """Inter-frame silence t3.5: 3.5 characters, 1.75 ms fixed above 19200 baud."""
+        return 3.5 * self.char_time_s if self.baudrate <= 19200 else 1.75e-3
+
+
+# --------------------------------------------------------------------- faults
+
+
+class Fault:
+    """A pluggable line fault, active from `start_s` until `end_s`; the base class does nothing.
+
+    Subclasses override the hooks they need. Every hook gets the time at which
+    it acts, so a fault can be a window of a scenario event.
+    """
+
+    def __init__(self, start_s: float = 0.0, end_s: float = INF) -> None:
+        self.start_s = float(start_s)
+        self.end_s = float(end_s)
+
+    def active(self, t: float) -> bool:
+        return self.start_s <= t < self.end_s
+
+    def filter_request(self, data: bytes, t: float) -> bytes:
+        """Bytes the master writes, as they go onto the wire."""
+        return data
+
+    def filter_reply(self, data: bytes, t: float) -> bytes:
+        """Bytes the board sends, as they go onto the wire."""
+        return data
+
+    def drop_request(self, t: float) -> bool:
+        """True: the board never hears this framed request."""
+        return False
+
+    def drop_reply(self, t: float) -> bool:
+        """True: the board's reply never reaches the wire (the board did act on the request)."""
+        return False
+
+    def delay_s(self, t: float) -> float:
+        """Extra seconds before the board starts its reply."""
+        return 0.0
+
+    def silent(self, t: float) -> bool:
+        """True: the board's serial port is dead both ways (it keeps running, deaf and mute)."""
+        return False
+
+    def unplugged(self, t: float) -> bool:
+        """True: the cable is out; the master's port raises, every byte in flight is lost."""
+        return False
+
+
+class Drop(Fault):
+    """Drop framed requests and/or replies: the next `count` ones, or each with `probability`."""
+
+    def __init__(
+        self,
+        direction: str = "reply",
+        *,
+        count: int | None = 1,
+        probability: float | None = None,
+        seed: int = 0,
+        start_s: float = 0.0,
+        end_s: float = INF,
+    ) -> None:
+        super().__init__(start_s, end_s)
+        if direction not in ("request", "reply", "both"):
+            raise ValueError(f"Drop: direction must be request, reply or both, got {direction!r}")
+        if probability is not None and not 0.0 <= probability <= 1.0:
+            raise ValueError(f"Drop: probability must be in 0..1, got {probability!r}")
+        self.direction = direction
+        self.remaining = None if probability is not None else count
+        self.probability = probability
+        self._rng = random.Random(seed)
+        self.dropped = 0
+
+    def _decide(self, t: float, direction: str) -> bool:
+        if not self.active(t) or self.direction not in (direction, "both"):
+            return False
+        if self.probability is not None:
+            hit = self._rng.random() < self.probability
+        elif self.remaining is None:
+            hit = True
+        else:
+            hit = self.remaining > 0
+            if hit:
+                self.remaining -= 1
+        self.dropped += hit
+        return hit
+
+    def drop_request(self, t: float) -> bool:
+        return self._decide(t, "request")
+
+    def drop_reply(self, t: float) -> bool:
+        return self._decide(t, "reply")
+
+
+class Corrupt(Fault):
+    """Line noise: each byte is hit with `byte_error_rate` and gets one random bit flipped (seeded)."""
+
+    def __init__(
+        self,
+        byte_error_rate: float,
+        *,
+        seed: int = 0,
+        direction: str = "both",
+        start_s: float = 0.0,
+        end_s: float = INF,
+    ) -> None:
+        super().__init__(start_s, end_s)
+        if not 0.0 <= byte_error_rate <= 1.0:
+            raise ValueError(f"Corrupt: byte_error_rate must be in 0..1, got {byte_error_rate!r}")
+        if direction not in ("request", "reply", "both"):
+            raise ValueError(f"Corrupt: direction must be request, reply or both, got {direction!r}")
+        self.byte_error_rate = byte_error_rate
+        self.direction = direction
+        self._rng = random.Random(seed)
+        self.corrupted_bytes = 0
+
+    def _noise(self, data: bytes, t: float, direction: str) -> bytes:
+        if not self.active(t) or self.direction not in (direction, "both") or self.byte_error_rate == 0.0:
+            return data
+        out = bytearray(data)
+        for i in range(len(out)):
+            if self._rng.random() < self.byte_error_rate:
+                out[i] ^= 1 << self._rng.randrange(8)
+                self.corrupted_bytes += 1
+        return bytes(out)
+
+    def filter_request(self, data: bytes, t: float) -> bytes:
+        return self._noise(data, t, "request")
+
+    def filter_reply(self, data: bytes, t: float) -> bytes:
+        return self._noise(data, t, "reply")
+
+
+class Delay(Fault):
+    """The board answers `delay_s` later than its turnaround."""
+
+    def __init__(self, delay_s: float, *, start_s: float = 0.0, end_s: float = INF) -> None:
+        super().__init__(start_s, end_s)
+        if not delay_s >= 0.0:
+            raise ValueError(f"Delay: delay_s must be >= 0, got {delay_s!r}")
+        self.extra_s = float(delay_s)
+
+    def delay_s(self, t: float) -> float:
+        return self.extra_s if self.active(t) else 0.0
+
+
+class Silence(Fault):
+    """The board stops answering (and hearing); its firmware keeps running, so its watchdog trips."""
+
+    def silent(self, t: float) -> bool:
+        return self.active(t)
+
+
+class Unplug(Fault):
+    """The cable is pulled: the master's port raises SerialException until reopened after `end_s`."""
+
+    def unplugged(self, t: float) -> bool:
+        return self.active(t)
+
+
+class ByteFilter(Fault):
+    """A plain function as a fault: `fn(direction, data, t) -> bytes`, direction "request" or "reply"."""
+
+    def __init__(self, fn: Callable[[str, bytes, float], bytes], *, start_s: float = 0.0, end_s: float = INF) -> None:
+        super().__init__(start_s, end_s)
+        self.fn = fn
+
+    def filter_request(self, data: bytes, t: float) -> bytes:
+        return bytes(self.fn("request", data, t)) if self.active(t) else data
+
+    def filter_reply(self, data: bytes, t: float) -> bytes:
+        return bytes(self.fn("reply", data, t)) if self.active(t) else data
+
+
+# ----------------------------------------------------------------------- line
+
+
+@dataclass
+class LineStats:
+    """What happened on a line, for tests and telemetry."""
+
+    request_bytes: int = 0
+    reply_bytes: int = 0
+    requests_framed: int = 0
+    replies_sent: int = 0
+    requests_dropped: int = 0
+    replies_dropped: int = 0
+    unanswered: int = 0
+    lost_bytes: int = 0
+    overruns: int = 0
+
+
+class Line:
+    """One RS232 line: master writes in, the board's framed replies out, all in wire time."""
+
+    def __init__(
+        self,
+        slave: FrameHandler,
+        settings: LineSettings | None = None,
+        *,
+        name: str = "line",
+        on_board_reset: Callable[[float], None] | None = None,
+        wire_log: list[tuple[float, str, str, bytes]] | None = None,
+    ) -> None:
+        self.slave = slave
+        self.settings = settings or LineSettings()
+        self.name = name
+        self.on_board_reset = on_board_reset
+        self.faults: list[Fault] = []
+        self.stats = LineStats()
+        # Every chunk put on the wire: (t_start, line name, "request" | "reply", bytes).
+        self.wire_log = wire_log
+        self._decoder = RequestDecoder()
+        self._to_board: deque[tuple[float, int]] = deque()  # (arrival time at the board, byte)
+        self._to_master: deque[tuple[float, int]] = deque()  # (arrival time at the master, byte)
+        self._master_tx_free_s = 0.0
+        self._board_tx_free_s = 0.0
+        self._last_board_rx_s: float | None = None  # last byte heard since the last silence
+        self._rx = bytearray()  # what the master can read now
+
+    # ----- configuration and faults
+    def configure(self, **changes: object) -> None:
+        """Change baud, parity, bytesize, stopbits or turnaround (as a port's settings would)."""
+        fields = {**self.settings.__dict__, **changes}
+        self.settings = LineSettings(**fields)  # type: ignore[arg-type]
+
+    def add_fault(self, fault: Fault) -> Fault:
+        self.faults.append(fault)
+        return fault
+
+    def remove_fault(self, fault: Fault) -> None:
+        if fault in self.faults:
+            self.faults.remove(fault)
+
+    def unplugged(self, t: float) -> bool:
+        return any(f.unplugged(t) for f in self.faults)
+
+    def unplugged_between(self, t0: float, t1: float) -> bool:
+        """Whether the cable was out at any time in [t0, t1] (a port that slept through it is dead too)."""
+        return any(
+            isinstance(f, Unplug) and f.start_s <= t1 and f.end_s > t0 for f in self.faults
+        ) or self.unplugged(t1)
+
+    @property
+    def master_tx_free_s(self) -> float:
+        """When the master's transmitter will have sent everything written so far."""
+        return self._master_tx_free_s
+
+    def _silent(self, t: float) -> bool:
+        return any(f.silent(t) for f in self.faults)
+
+    # ----- the master's side
+    def master_write(self, data: bytes, t: float) -> int:
+        """The master writes `data` at `t`; returns how many bytes the transmitter took."""
+        if self.unplugged(t):
+            return 0
+        room = TX_LIMIT_BYTES - len(self._to_board)
+        if room <= 0:
+            self.stats.overruns += len(data)
+            return 0
+        taken = bytes(data[:room])
+        if not taken:
+            return 0
+        wire = taken
+        for fault in self.faults:
+            wire = fault.filter_request(wire, t)
+        char_s = self.settings.char_time_s
+        start_s = max(t, self._master_tx_free_s)
+        for i, byte in enumerate(wire):
+            self._to_board.append((start_s + (i + 1) * char_s, byte))
+        self._master_tx_free_s = start_s + len(wire) * char_s
+        self.stats.request_bytes += len(wire)
+        if self.wire_log is not None:
+            self.wire_log.append((start_s, self.name, "request", wire))
+        return len(taken)
+
+    @property
+    def in_waiting(self) -> int:
+        return len(self._rx)
+
+    def master_read(self, size: int) -> bytes:
+        """Take up to `size` bytes that have arrived at the master."""
+        out = bytes(self._rx[:size])
+        del self._rx[:size]
+        return out
+
+    def reset_input(self) -> None:
+        """Discard what the master has received and not read (not what is still on the wire)."""
+        self._rx.clear()
+
+    def reset_output(self, t: float) -> None:
+        """Abort what the master has written and the wire has not carried yet."""
+        while self._to_board and self._to_board[-1][0] > t + self.settings.char_time_s:
+            self._to_board.pop()
+        self._master_tx_free_s = self._to_board[-1][0] if self._to_board else t
+
+    def out_waiting(self, t: float) -> int:
+        return sum(1 for arrival, _ in self._to_board if arrival > t)
+
+    # ----- time
+    def _silence_deadline(self) -> float:
+        if self._last_board_rx_s is None:
+            return INF
+        return self._last_board_rx_s + self.settings.silence_s
+
+    def next_event_time(self) -> float:
+        """The next time something happens on this line (INF when idle)."""
+        t = self._silence_deadline()
+        if self._to_board:
+            t = min(t, self._to_board[0][0])
+        if self._to_master:
+            t = min(t, self._to_master[0][0])
+        return t
+
+    def next_board_event_time(self) -> float:
+        """When the board next acts: the silence that ends the burst of bytes now on the wire (INF if none).
+
+        Bytes arriving at either end change nothing outside the line, so the
+        emulator need not stop for each of them; `advance` delivers them.
+        """
+        silence_s = self.settings.silence_s
+        last = self._last_board_rx_s
+        for arrival, _ in self._to_board:
+            if last is not None and arrival - last >= silence_s:
+                break
+            last = arrival
+        return INF if last is None else last + silence_s
+
+    def arrival_time_of(self, count: int) -> float:
+        """When the master will have `count` more bytes than now, from what is on the wire (INF if not)."""
+        if count <= 0:
+            return -INF
+        return self._to_master[count - 1][0] if len(self._to_master) >= count else INF
+
+    def advance(self, t: float) -> None:
+        """Run the line's events up to and including `t`, in time order."""
+        while True:
+            t_board = self._to_board[0][0] if self._to_board else INF
+            t_silence = self._silence_deadline()
+            t_master = self._to_master[0][0] if self._to_master else INF
+            t_next = min(t_board, t_silence, t_master)
+            if t_next > t:
+                return
+            if t_master == t_next:
+                self._byte_to_master(t_next)
+            elif t_board == t_next:  # a byte arriving on the deadline is not silence
+                self._byte_to_board(t_next)
+            else:
+                self._end_of_frame(t_next)
+
+    def _byte_to_board(self, t: float) -> None:
+        _, byte = self._to_board.popleft()
+        if self.unplugged(t) or self._silent(t):
+            self.stats.lost_bytes += 1
+            return
+        self._decoder.receive_data(bytes((byte,)))
+        self._last_board_rx_s = t
+
+    def _byte_to_master(self, t: float) -> None:
+        _, byte = self._to_master.popleft()
+        if self.unplugged(t):
+            self.stats.lost_bytes += 1
+            return
+        if len(self._rx) >= RX_LIMIT_BYTES:
+            self.stats.overruns += 1
+            return
+        self._rx.append(byte)
+
+    def _end_of_frame(self, t: float) -> None:
+        """3.5 characters of silence: the board takes the frames it heard and answers each."""
+        frame_end_s = self._last_board_rx_s if self._last_board_rx_s is not None else t
+        self._last_board_rx_s = None
+        self._decoder.end_of_frame()
+        while (raw := self._decoder.next_frame_bytes()) is not None:
+            self.stats.requests_framed += 1
+            if any(f.drop_request(t) for f in self.faults):
+                self.stats.requests_dropped += 1
+                continue
+            if self._silent(t):
+                self.stats.unanswered += 1
+                continue
+            reply = self.slave.on_frame(raw, t)
+            if reply is None:
+                self.stats.unanswered += 1
+                continue
+            if any(f.drop_reply(t) for f in self.faults):
+                self.stats.replies_dropped += 1
+                continue
+            self._send_reply(reply, frame_end_s, t)
+
+    def _send_reply(self, reply: bytes, frame_end_s: float, t: float) -> None:
+        turnaround_s = max(self.settings.turnaround_s, self.settings.silence_s)
+        delay_s = sum(f.delay_s(t) for f in self.faults)
+        start_s = max(frame_end_s + turnaround_s + delay_s, self._board_tx_free_s, t)
+        wire = bytes(reply)
+        for fault in self.faults:
+            wire = fault.filter_reply(wire, start_s)
+        char_s = self.settings.char_time_s
+        for i, byte in enumerate(wire):
+            self._to_master.append((start_s + (i + 1) * char_s, byte))
+        self._board_tx_free_s = start_s + len(wire) * char_s
+        self.stats.replies_sent += 1
+        self.stats.reply_bytes += len(wire)
+        if self.wire_log is not None:
+            self.wire_log.append((start_s, self.name, "reply", wire))
+
+    # ----- whole-line events
+    def drop_in_flight(self) -> None:
+        """Lose every byte on the wire and half-heard frame (a cable pulled, a board reset)."""
+        self.stats.lost_bytes += len(self._to_board) + len(self._to_master)
+        self._to_board.clear()
+        self._to_master.clear()
+        self._decoder = RequestDecoder()
+        self._last_board_rx_s = None
+
+    def reset_board(self, t: float) -> None:
+        """The board resets: it forgets the frame it was hearing and the reply it was sending."""
+        self._to_master.clear()
+        self._board_tx_free_s = t
+        self._decoder = RequestDecoder()
+        self._last_board_rx_s = None
+        if self.on_board_reset is not None:
+            self.on_board_reset(t)
