@@ -1,0 +1,357 @@
+"""The control socket: a real Unix socket, every request kind, bad input, many clients."""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import stat
+import threading
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+from pydantic import ValidationError
+
+from wheelchaird.control import (
+    COMMANDS,
+    ControlError,
+    ControlServer,
+    ControlSettings,
+    GotoRequest,
+    PoseRequest,
+    Refused,
+    RequestError,
+    StatusRequest,
+    parse_request,
+)
+
+
+class Recorder:
+    """A small thread-safe handler: remembers requests, refuses far goals, can be made to fail."""
+
+    def __init__(self) -> None:
+        self.requests: list[Any] = []
+        self.lock = threading.Lock()
+
+    def __call__(self, request: Any) -> dict[str, Any]:
+        with self.lock:
+            self.requests.append(request)
+        if request.cmd == "goto" and abs(request.x) > 10:
+            raise Refused(f"goal ({request.x}, {request.y}) is outside the map")
+        if request.cmd == "manual" and getattr(self, "explode", False):
+            raise ZeroDivisionError("boom")
+        if request.cmd == "status":
+            return {"mode": "idle", "pose": [0.0, 0.0, 0.0], "nan": float("nan")}
+        return {"cmd": request.cmd}
+
+
+@pytest.fixture
+def sock_path(tmp_path: Path) -> str:
+    return str(tmp_path / "control.sock")
+
+
+@pytest.fixture
+def handler() -> Recorder:
+    return Recorder()
+
+
+@pytest.fixture
+def server(sock_path: str, handler: Recorder) -> Iterator[ControlServer]:
+    srv = ControlServer(ControlSettings(socket=sock_path, max_clients=4), handler)
+    srv.start()
+    yield srv
+    srv.close()
+
+
+class Client:
+    def __init__(self, path: str) -> None:
+        self.sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        self.sock.settimeout(10)
+        self.sock.connect(path)
+        self.buffer = b""
+
+    def send(self, data: bytes) -> None:
+        self.sock.sendall(data)
+
+    def reply(self) -> dict[str, Any] | None:
+        while b"\n" not in self.buffer:
+            chunk = self.sock.recv(65536)
+            if not chunk:
+                return None
+            self.buffer += chunk
+        line, self.buffer = self.buffer.split(b"\n", 1)
+        return json.loads(line)
+
+    def ask(self, request: dict[str, Any] | bytes) -> dict[str, Any] | None:
+        data = request if isinstance(request, bytes) else json.dumps(request).encode()
+        self.send(data + b"\n")
+        return self.reply()
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+@pytest.fixture
+def client(server: ControlServer, sock_path: str) -> Iterator[Client]:
+    c = Client(sock_path)
+    yield c
+    c.close()
+
+
+# ---- parsing --------------------------------------------------------------------------
+
+
+def test_parse_every_request_kind() -> None:
+    assert parse_request(b'{"cmd": "status"}') == StatusRequest(cmd="status")
+    assert parse_request(b'{"cmd": "pose", "x": -6, "y": -5.0, "theta": 3.14}') == PoseRequest(
+        cmd="pose", x=-6.0, y=-5.0, theta=3.14
+    )
+    assert parse_request('{"cmd": "goto", "x": 2.0, "y": 0}') == GotoRequest(cmd="goto", x=2.0, y=0.0)
+    for cmd in ("stop", "manual", "resume"):
+        assert parse_request(json.dumps({"cmd": cmd}).encode()).cmd == cmd
+    assert COMMANDS == ("status", "pose", "goto", "stop", "manual", "resume")
+
+
+@pytest.mark.parametrize(
+    ("line", "problem"),
+    [
+        (b"{", "malformed JSON"),
+        (b"\xff\xfe", "malformed JSON"),
+        (b'"status"', "JSON object"),
+        (b'{"x": 1}', "missing 'cmd'"),
+        (b'{"cmd": "fly"}', "unknown cmd 'fly'"),
+        (b'{"cmd": "goto", "x": 1}', "goto: field 'y': field required"),
+        (b'{"cmd": "goto", "x": "1", "y": 0}', "field 'x': input should be a valid number"),
+        (b'{"cmd": "goto", "x": true, "y": 0}', "field 'x'"),
+        (b'{"cmd": "goto", "x": NaN, "y": 0}', "finite"),
+        (b'{"cmd": "pose", "x": 0, "y": 0, "theta": Infinity}', "field 'theta': input should be a finite"),
+        (b'{"cmd": "goto", "x": 1e999, "y": 0}', "finite"),
+        (b'{"cmd": "stop", "force": true}', "stop: field 'force': extra inputs are not permitted"),
+    ],
+)
+def test_parse_errors_say_what_is_wrong(line: bytes, problem: str) -> None:
+    with pytest.raises(RequestError) as err:
+        parse_request(line)
+    assert problem in str(err.value)
+    assert isinstance(err.value, ValueError)
+
+
+def test_settings_are_validated() -> None:
+    assert ControlSettings().socket == "/run/wheelchaird/control.sock"
+    assert ControlSettings().mode == 0o660
+    with pytest.raises(ValidationError, match="mode"):
+        ControlSettings(mode=0o1777)
+    with pytest.raises(ValidationError, match="sock"):
+        ControlSettings.model_validate({"sock": "/tmp/x"})
+
+
+# ---- the server -----------------------------------------------------------------------
+
+
+def test_socket_file_has_mode_0660(server: ControlServer, sock_path: str) -> None:
+    info = os.stat(sock_path)
+    assert stat.S_ISSOCK(info.st_mode)
+    assert stat.S_IMODE(info.st_mode) == 0o660
+
+
+def test_socket_mode_comes_from_settings(tmp_path: Path, handler: Recorder) -> None:
+    path = str(tmp_path / "c.sock")
+    with ControlServer(ControlSettings(socket=path, mode=0o600), handler):
+        assert stat.S_IMODE(os.stat(path).st_mode) == 0o600
+
+
+def test_every_request_kind_reaches_the_handler(client: Client, handler: Recorder) -> None:
+    assert client.ask({"cmd": "status"}) == {"ok": True, "mode": "idle", "pose": [0.0, 0.0, 0.0], "nan": None}
+    assert client.ask({"cmd": "pose", "x": 1.0, "y": 2.0, "theta": 0.5}) == {"ok": True, "cmd": "pose"}
+    assert client.ask({"cmd": "goto", "x": 2.0, "y": 0.0}) == {"ok": True, "cmd": "goto"}
+    for cmd in ("stop", "manual", "resume"):
+        assert client.ask({"cmd": cmd}) == {"ok": True, "cmd": cmd}
+    assert [r.cmd for r in handler.requests] == list(COMMANDS)
+    assert handler.requests[1] == PoseRequest(cmd="pose", x=1.0, y=2.0, theta=0.5)
+
+
+def test_a_refused_request_gets_its_reason(client: Client) -> None:
+    reply = client.ask({"cmd": "goto", "x": 50.0, "y": 0.0})
+    assert reply == {"ok": False, "error": "goal (50.0, 0.0) is outside the map"}
+
+
+@pytest.mark.parametrize(
+    ("line", "problem"),
+    [
+        (b"garbage", "malformed JSON"),
+        (b'{"cmd": "warp"}', "unknown cmd"),
+        (b'{"cmd": "goto", "x": NaN, "y": 0}', "finite"),
+        (b'{"cmd": "status", "verbose": 1}', "extra"),
+        (b"[]", "JSON object"),
+    ],
+)
+def test_malformed_input_gets_an_error_and_the_connection_keeps_working(
+    client: Client, handler: Recorder, line: bytes, problem: str
+) -> None:
+    reply = client.ask(line)
+    assert reply is not None and reply["ok"] is False and problem in reply["error"]
+    assert handler.requests == []  # nothing bad reached the daemon
+    assert client.ask({"cmd": "stop"}) == {"ok": True, "cmd": "stop"}
+
+
+def test_a_handler_exception_is_an_error_reply(client: Client, handler: Recorder) -> None:
+    handler.explode = True  # type: ignore[attr-defined]
+    reply = client.ask({"cmd": "manual"})
+    assert reply is not None and reply["ok"] is False
+    assert "ZeroDivisionError" in reply["error"] and "manual" in reply["error"]
+    assert client.ask({"cmd": "status"})["ok"] is True  # type: ignore[index]
+
+
+def test_a_handler_may_answer_ok_false_itself(sock_path: str) -> None:
+    def handler(request: Any) -> dict[str, Any]:
+        return {"ok": False, "error": "joystick not centred"}
+
+    with ControlServer(ControlSettings(socket=sock_path), handler):
+        c = Client(sock_path)
+        assert c.ask({"cmd": "resume"}) == {"ok": False, "error": "joystick not centred"}
+        c.close()
+
+
+def test_several_requests_in_one_write_and_one_request_in_pieces(client: Client) -> None:
+    client.send(b'{"cmd": "stop"}\n\n{"cmd": "resume"}\n{"cmd": "sta')
+    assert client.reply() == {"ok": True, "cmd": "stop"}
+    assert client.reply() == {"ok": True, "cmd": "resume"}
+    for piece in (b'tus"', b"}", b"\n"):
+        client.send(piece)
+    assert client.reply()["mode"] == "idle"  # type: ignore[index]
+
+
+def test_a_last_line_without_newline_is_answered_on_half_close(server: ControlServer, sock_path: str) -> None:
+    c = Client(sock_path)
+    c.send(b'{"cmd": "stop"}')
+    c.sock.shutdown(socket.SHUT_WR)  # like `printf ... | nc -U`
+    assert c.reply() == {"ok": True, "cmd": "stop"}
+    assert c.reply() is None  # and then the server closes
+    c.close()
+
+
+def test_an_over_long_line_gets_an_error_and_the_connection_is_dropped(
+    server: ControlServer, sock_path: str, handler: Recorder
+) -> None:
+    c = Client(sock_path)
+    c.send(b'{"cmd": "goto", "x": 1, "y": 2, "pad": "' + b"x" * 10000)
+    reply = c.reply()
+    assert reply is not None and reply["ok"] is False and "longer than 4096 bytes" in reply["error"]
+    assert c.reply() is None
+    c.close()
+    also_long = Client(sock_path)  # a long line arriving whole, newline included
+    assert also_long.ask(b" " * 5000 + b'{"cmd": "stop"}')["ok"] is False  # type: ignore[index]
+    also_long.close()
+    fresh = Client(sock_path)
+    assert fresh.ask({"cmd": "status"})["ok"] is True  # type: ignore[index]
+    fresh.close()
+    assert handler.requests == [StatusRequest(cmd="status")]
+
+
+def test_concurrent_clients_each_get_their_own_replies(server: ControlServer, sock_path: str) -> None:
+    failures: list[str] = []
+
+    def worker(n: int) -> None:
+        try:
+            c = Client(sock_path)
+            for i in range(50):
+                x = float(n * 1000 + i)
+                reply = c.ask({"cmd": "goto", "x": x / 1000, "y": 0.0})
+                if reply != {"ok": True, "cmd": "goto"}:
+                    failures.append(f"client {n}: {reply}")
+            c.close()
+        except Exception as err:  # noqa: BLE001 - reported below
+            failures.append(f"client {n}: {err!r}")
+
+    threads = [threading.Thread(target=worker, args=(n,)) for n in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=60)
+    assert failures == []
+    assert server.requests_served == 200
+
+
+def test_the_number_of_clients_is_bounded(server: ControlServer, sock_path: str) -> None:
+    clients = [Client(sock_path) for _ in range(4)]
+    for c in clients:
+        assert c.ask({"cmd": "status"})["ok"] is True  # type: ignore[index]
+    extra = Client(sock_path)
+    reply = extra.reply()
+    assert reply is not None and reply["ok"] is False and "too many clients" in reply["error"]
+    assert extra.reply() is None
+    extra.close()
+    clients.pop().close()
+    # a place is free again (the server notices the close before the next accept)
+    for _ in range(100):
+        again = Client(sock_path)
+        reply = again.ask({"cmd": "status"})
+        again.close()
+        if reply is not None and reply.get("ok"):
+            break
+    assert reply is not None and reply["ok"] is True
+    for c in clients:
+        c.close()
+
+
+def test_a_client_vanishing_mid_request_does_not_disturb_the_others(
+    server: ControlServer, sock_path: str
+) -> None:
+    rude = Client(sock_path)
+    rude.send(b'{"cmd": "go')
+    rude.close()
+    polite = Client(sock_path)
+    assert polite.ask({"cmd": "stop"}) == {"ok": True, "cmd": "stop"}
+    polite.close()
+    assert server.alive
+
+
+def test_close_removes_the_socket_and_is_idempotent(sock_path: str, handler: Recorder) -> None:
+    srv = ControlServer(ControlSettings(socket=sock_path), handler)
+    srv.start()
+    srv.start()  # idempotent too
+    c = Client(sock_path)
+    assert c.ask({"cmd": "status"})["ok"] is True  # type: ignore[index]
+    srv.close()
+    assert not os.path.exists(sock_path)
+    assert c.reply() is None  # connections are closed too
+    c.close()
+    srv.close()
+    assert not srv.alive
+    with pytest.raises(RuntimeError):
+        srv.start()
+
+
+def test_a_stale_socket_is_replaced(sock_path: str, handler: Recorder) -> None:
+    stale = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    stale.bind(sock_path)
+    stale.close()  # the file stays, nobody listens: a crashed run's leftover
+    with ControlServer(ControlSettings(socket=sock_path), handler):
+        c = Client(sock_path)
+        assert c.ask({"cmd": "status"})["ok"] is True  # type: ignore[index]
+        c.close()
+
+
+def test_a_live_socket_is_not_stolen(server: ControlServer, sock_path: str, handler: Recorder) -> None:
+    with pytest.raises(ControlError, match="another wheelchaird"):
+        ControlServer(ControlSettings(socket=sock_path), handler).start()
+    c = Client(sock_path)  # the first server is untouched
+    assert c.ask({"cmd": "status"})["ok"] is True  # type: ignore[index]
+    c.close()
+
+
+def test_a_regular_file_at_the_path_is_not_deleted(tmp_path: Path, handler: Recorder) -> None:
+    path = tmp_path / "control.sock"
+    path.write_text("precious")
+    with pytest.raises(ControlError, match="not a socket"):
+        ControlServer(ControlSettings(socket=str(path)), handler).start()
+    assert path.read_text() == "precious"
+
+
+def test_bad_paths_give_clear_errors(tmp_path: Path, handler: Recorder) -> None:
+    with pytest.raises(ControlError, match="does not exist"):
+        ControlServer(ControlSettings(socket=str(tmp_path / "no" / "c.sock")), handler).start()
+    with pytest.raises(ControlError, match="too long"):
+        ControlServer(ControlSettings(socket=str(tmp_path / ("x" * 120))), handler).start()

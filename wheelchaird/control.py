@@ -1,0 +1,471 @@
+"""The control interface: a Unix socket, one JSON request a line in, one JSON reply a line out.
+
+Requests (validated with pydantic; numbers must be finite, extra fields are refused):
+
+    {"cmd": "status"}
+    {"cmd": "pose", "x": -6.0, "y": -5.0, "theta": 3.14159}   where the chair stands now
+    {"cmd": "goto", "x": 2.0, "y": 0.0}
+    {"cmd": "stop"}
+    {"cmd": "manual"}
+    {"cmd": "resume"}
+
+Replies: `{"ok": true, ...}` with whatever the handler returned, or
+`{"ok": false, "error": "..."}`. Malformed JSON, an unknown `cmd`, a bad field,
+a handler that refuses (raises `Refused`) or fails, all get an error reply and
+the server carries on; a line longer than `max_line_bytes` gets an error reply
+and the connection is dropped (the rest of it cannot be trusted to be framed).
+
+The `status` reply the daemon's handler gives (what `wheelchairctl status`
+shows; every key optional, unknown keys shown as they are):
+
+    {"ok": true, "mode": "seek", "reason": null, "t": 12.0, "k": 12,
+     "pose": [x, y, theta], "cov": [[3x3]], "goal": [x, y] | null,
+     "distance_to_goal": 3.2 | null,
+     "boards": {"cb405": {"ok": true, "failures_in_a_row": 0, ...}, "pic": {...}}}
+
+`ControlServer` runs one daemon thread with a selector: it owns the listening
+socket (bound under a temporary name, chmod-ed, then renamed into place, so it
+is never reachable with looser permissions; a stale socket from a crashed run
+is replaced, a live one is an error), serves up to `max_clients` connections
+and calls the handler from that thread: the handler must be thread-safe.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import selectors
+import socket
+import stat
+import struct
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import TracebackType
+from typing import Annotated, Any, Literal
+
+import structlog
+from pydantic import BaseModel, ConfigDict, Field, FiniteFloat, TypeAdapter, ValidationError
+
+from wheelchaird.telemetry import to_json_value
+
+log = structlog.get_logger(module="wheelchaird.control")
+
+# sun_path is 108 bytes on Linux, including the terminating NUL.
+_MAX_SOCKET_PATH_BYTES = 107
+_MAX_PENDING_REPLY_BYTES = 256 * 1024  # a client that does not read its replies is dropped
+
+
+class ControlSettings(BaseModel):
+    """The `[control]` table of the daemon's config."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    socket: str = Field(default="/run/wheelchaird/control.sock", description="Unix socket path")
+    mode: int = Field(default=0o660, ge=0, le=0o777, description="socket file permissions")
+    max_clients: int = Field(default=8, ge=1, le=1024, description="connections served at once")
+    max_line_bytes: int = Field(default=4096, ge=64, description="longest request line accepted")
+
+
+class _Request(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
+
+
+class StatusRequest(_Request):
+    cmd: Literal["status"]
+
+
+class PoseRequest(_Request):
+    """Where the chair stands now (world frame, m and rad): the EKF restarts from it."""
+
+    cmd: Literal["pose"]
+    x: FiniteFloat
+    y: FiniteFloat
+    theta: FiniteFloat
+
+
+class GotoRequest(_Request):
+    """Drive to (x, y), metres in the world frame."""
+
+    cmd: Literal["goto"]
+    x: FiniteFloat
+    y: FiniteFloat
+
+
+class StopRequest(_Request):
+    cmd: Literal["stop"]
+
+
+class ManualRequest(_Request):
+    cmd: Literal["manual"]
+
+
+class ResumeRequest(_Request):
+    cmd: Literal["resume"]
+
+
+Request = Annotated[
+    StatusRequest | PoseRequest | GotoRequest | StopRequest | ManualRequest | ResumeRequest,
+    Field(discriminator="cmd"),
+]
+COMMANDS = ("status", "pose", "goto", "stop", "manual", "resume")
+_REQUEST = TypeAdapter(Request)
+
+Handler = Callable[[Request], dict[str, Any]]
+
+
+class RequestError(ValueError):
+    """A request line that is not a valid request; the message says why."""
+
+
+class Refused(Exception):
+    """Raised by a handler to refuse a valid request, e.g. a goal inside an obstacle."""
+
+
+class ControlError(OSError):
+    """The control socket cannot be set up (path too long, in use, not a socket, ...)."""
+
+
+def _describe(err: ValidationError) -> str:
+    problems = []
+    for item in err.errors():
+        kind = item["type"]
+        if kind == "json_invalid":
+            problems.append(f"malformed JSON ({item.get('ctx', {}).get('error', item['msg'])})")
+        elif kind == "union_tag_invalid":
+            tag = item.get("ctx", {}).get("tag")
+            problems.append(f"unknown cmd {tag!r} (expected one of {', '.join(COMMANDS)})")
+        elif kind == "union_tag_not_found":
+            problems.append(f"missing 'cmd' (one of {', '.join(COMMANDS)})")
+        elif kind in ("model_attributes_type", "dict_type", "model_type"):
+            problems.append("a request must be a JSON object")
+        else:
+            loc = [str(part) for part in item["loc"]]
+            where = f"{loc[0]}: field {'.'.join(loc[1:])!r}" if len(loc) > 1 else ".".join(loc)
+            problems.append(f"{where}: {item['msg'].lower()}")
+    return "; ".join(problems)
+
+
+def parse_request(line: bytes | str) -> Request:
+    """The request on one line (a `Request` model), or `RequestError` saying what is wrong."""
+    if isinstance(line, str):
+        line = line.encode("utf-8")
+    try:
+        return _REQUEST.validate_json(line)
+    except ValidationError as err:
+        raise RequestError(_describe(err)) from None
+
+
+def error_reply(message: str) -> dict[str, Any]:
+    return {"ok": False, "error": message}
+
+
+def encode_reply(reply: dict[str, Any]) -> bytes:
+    """One reply line (JSON, non-finite numbers as null, newline-terminated)."""
+    return json.dumps(to_json_value(reply), allow_nan=False, separators=(",", ":")).encode() + b"\n"
+
+
+@dataclass(eq=False)
+class _Client:
+    sock: socket.socket
+    peer: tuple[int, int, int] | None  # pid, uid, gid of the connecting process
+    inbuf: bytearray = field(default_factory=bytearray)
+    outbuf: bytearray = field(default_factory=bytearray)
+    closing: bool = False  # no more reading; close once outbuf is sent
+
+
+def _peer_credentials(sock: socket.socket) -> tuple[int, int, int] | None:
+    try:
+        raw = sock.getsockopt(socket.SOL_SOCKET, socket.SO_PEERCRED, struct.calcsize("3i"))
+    except (OSError, AttributeError):
+        return None
+    pid, uid, gid = struct.unpack("3i", raw)
+    return pid, uid, gid
+
+
+class ControlServer:
+    """Serves the control socket from a daemon thread; `start()` binds, `close()` removes it."""
+
+    def __init__(self, settings: ControlSettings, handler: Handler) -> None:
+        self.settings = settings
+        self.handler = handler
+        self.path = Path(settings.socket)
+        self._listener: socket.socket | None = None
+        self._inode: tuple[int, int] | None = None
+        self._selector: selectors.BaseSelector | None = None
+        self._wake_r: socket.socket | None = None
+        self._wake_w: socket.socket | None = None
+        self._clients: dict[socket.socket, _Client] = {}
+        self._thread: threading.Thread | None = None
+        self._lock = threading.Lock()
+        self._closed = False
+        self.requests_served = 0
+        self.errors_replied = 0
+
+    # ---- setting up -------------------------------------------------------------------
+    def _check_path(self) -> None:
+        if len(os.fsencode(self.path)) + 1 > _MAX_SOCKET_PATH_BYTES:
+            raise ControlError(
+                f"control socket path {str(self.path)!r} is too long "
+                f"(a Unix socket path has at most {_MAX_SOCKET_PATH_BYTES - 1} bytes)"
+            )
+        if not self.path.parent.is_dir():
+            raise ControlError(
+                f"control socket directory {str(self.path.parent)!r} does not exist "
+                "(under systemd, RuntimeDirectory=wheelchaird creates /run/wheelchaird)"
+            )
+        try:
+            info = os.lstat(self.path)
+        except FileNotFoundError:
+            return
+        if not stat.S_ISSOCK(info.st_mode):
+            raise ControlError(f"control socket path {str(self.path)!r} exists and is not a socket")
+        probe = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        try:
+            probe.connect(os.fspath(self.path))
+        except (ConnectionRefusedError, FileNotFoundError):
+            return  # stale: left by a run that died; replaced below
+        finally:
+            probe.close()
+        raise ControlError(f"control socket {str(self.path)!r} is in use: is another wheelchaird running?")
+
+    def start(self) -> None:
+        """Bind the socket (errors raise here, in the caller) and start serving."""
+        with self._lock:
+            if self._closed:
+                raise RuntimeError("control server: start() after close()")
+            if self._thread is not None:
+                return
+            self._check_path()
+            temporary = self.path.with_name(self.path.name + "~")
+            try:
+                if stat.S_ISSOCK(os.lstat(temporary).st_mode):
+                    os.unlink(temporary)
+            except FileNotFoundError:
+                pass
+            listener = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+            try:
+                listener.bind(os.fspath(temporary))
+                os.chmod(temporary, self.settings.mode)
+                listener.listen(self.settings.max_clients)
+                os.replace(temporary, self.path)
+                info = os.stat(self.path)
+            except OSError:
+                listener.close()
+                try:
+                    os.unlink(temporary)
+                except FileNotFoundError:
+                    pass
+                raise
+            listener.setblocking(False)
+            self._listener = listener
+            self._inode = (info.st_dev, info.st_ino)
+            self._wake_r, self._wake_w = socket.socketpair()
+            self._wake_r.setblocking(False)
+            self._selector = selectors.DefaultSelector()
+            self._selector.register(listener, selectors.EVENT_READ, "listen")
+            self._selector.register(self._wake_r, selectors.EVENT_READ, "wake")
+            self._thread = threading.Thread(target=self._run, name="wheelchaird-control", daemon=True)
+            self._thread.start()
+        log.info("control_listening", socket=str(self.path), mode=oct(self.settings.mode))
+
+    @property
+    def alive(self) -> bool:
+        """Whether the serving thread is running (the daemon may treat a dead one as a fault)."""
+        return self._thread is not None and self._thread.is_alive()
+
+    # ---- the serving thread -----------------------------------------------------------
+    def _run(self) -> None:
+        assert self._selector is not None
+        try:
+            while True:
+                for key, mask in self._selector.select():
+                    if key.data == "wake":
+                        return
+                    if key.data == "listen":
+                        self._accept()
+                    else:
+                        self._service(key.data, mask)
+        except Exception:
+            log.exception("control_server_crashed")
+            raise
+
+    def _accept(self) -> None:
+        assert self._listener is not None and self._selector is not None
+        while True:
+            try:
+                conn, _ = self._listener.accept()
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError as err:  # e.g. EMFILE: keep serving those already connected
+                log.warning("control_accept_failed", error=str(err))
+                return
+            conn.setblocking(False)
+            client = _Client(conn, _peer_credentials(conn))
+            if len(self._clients) >= self.settings.max_clients:
+                log.warning("control_client_rejected", reason="too many clients", peer=client.peer)
+                try:
+                    conn.send(encode_reply(error_reply(f"too many clients (at most {self.settings.max_clients})")))
+                except OSError:
+                    pass
+                conn.close()
+                continue
+            self._clients[conn] = client
+            self._selector.register(conn, selectors.EVENT_READ, client)
+
+    def _service(self, client: _Client, mask: int) -> None:
+        try:
+            if mask & selectors.EVENT_READ and not client.closing:
+                self._read(client)
+            self._flush(client)
+        except OSError as err:
+            log.debug("control_client_error", error=str(err), peer=client.peer)
+            self._drop(client)
+
+    def _read(self, client: _Client) -> None:
+        data = client.sock.recv(65536)
+        if not data:
+            # The client closed (or half-closed) its side: answer a last unterminated line too.
+            if client.inbuf.strip():
+                self._answer(client, bytes(client.inbuf))
+            client.inbuf.clear()
+            client.closing = True
+            return
+        client.inbuf += data
+        limit = self.settings.max_line_bytes
+        while not client.closing:
+            end = client.inbuf.find(b"\n")
+            if end < 0:
+                if len(client.inbuf) > limit:
+                    self._too_long(client)
+                return
+            line = bytes(client.inbuf[:end])
+            del client.inbuf[: end + 1]
+            if len(line) > limit:
+                self._too_long(client)
+                return
+            if line.strip():
+                self._answer(client, line)
+
+    def _too_long(self, client: _Client) -> None:
+        limit = self.settings.max_line_bytes
+        log.warning("control_bad_request", error="line too long", limit=limit, peer=client.peer)
+        self.errors_replied += 1
+        self._queue(client, error_reply(f"request line longer than {limit} bytes; closing the connection"))
+        client.inbuf.clear()
+        client.closing = True
+
+    def _answer(self, client: _Client, line: bytes) -> None:
+        self._queue(client, self.reply_for(line, client.peer))
+
+    def reply_for(self, line: bytes, peer: tuple[int, int, int] | None = None) -> dict[str, Any]:
+        """The reply to one request line (parsing, the handler, errors); never raises."""
+        try:
+            request = parse_request(line)
+        except RequestError as err:
+            log.info("control_bad_request", error=str(err), peer=peer)
+            self.errors_replied += 1
+            return error_reply(str(err))
+        log_event = log.debug if request.cmd == "status" else log.info
+        log_event("control_request", request=request.model_dump(), peer=peer)
+        try:
+            result = self.handler(request)
+        except Refused as err:
+            log.info("control_refused", cmd=request.cmd, reason=str(err), peer=peer)
+            self.errors_replied += 1
+            return error_reply(str(err))
+        except Exception as err:
+            log.exception("control_handler_error", cmd=request.cmd)
+            self.errors_replied += 1
+            return error_reply(f"internal error handling {request.cmd!r}: {type(err).__name__}: {err}")
+        self.requests_served += 1
+        if not isinstance(result, dict):
+            return {"ok": True}
+        if "ok" in result:
+            return result
+        return {"ok": True, **result}
+
+    def _queue(self, client: _Client, reply: dict[str, Any]) -> None:
+        try:
+            data = encode_reply(reply)
+        except (TypeError, ValueError) as err:
+            log.error("control_reply_unserialisable", error=str(err))
+            data = encode_reply(error_reply(f"internal error: reply not serialisable ({err})"))
+        client.outbuf += data
+        if len(client.outbuf) > _MAX_PENDING_REPLY_BYTES:
+            log.warning("control_client_rejected", reason="not reading its replies", peer=client.peer)
+            client.outbuf.clear()
+            client.closing = True
+
+    def _flush(self, client: _Client) -> None:
+        assert self._selector is not None
+        while client.outbuf:
+            try:
+                sent = client.sock.send(client.outbuf)
+            except (BlockingIOError, InterruptedError):
+                break
+            del client.outbuf[:sent]
+        if client.closing and not client.outbuf:
+            self._drop(client)
+            return
+        events = 0 if client.closing else selectors.EVENT_READ
+        if client.outbuf:
+            events |= selectors.EVENT_WRITE
+        if events:
+            self._selector.modify(client.sock, events, client)
+
+    def _drop(self, client: _Client) -> None:
+        assert self._selector is not None
+        if self._clients.pop(client.sock, None) is None:
+            return
+        try:
+            self._selector.unregister(client.sock)
+        except (KeyError, ValueError):
+            pass
+        client.sock.close()
+
+    # ---- tearing down -----------------------------------------------------------------
+    def close(self) -> None:
+        """Stop serving, close every connection and remove the socket file (idempotent)."""
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+            thread = self._thread
+        if thread is not None:
+            assert self._wake_w is not None
+            try:
+                self._wake_w.send(b"x")
+            except OSError:
+                pass
+            if thread is not threading.current_thread():
+                thread.join()
+        for client in list(self._clients.values()):
+            if self._selector is not None:
+                self._drop(client)
+        if self._selector is not None:
+            self._selector.close()
+        for sock in (self._listener, self._wake_r, self._wake_w):
+            if sock is not None:
+                sock.close()
+        if self._inode is not None:
+            try:
+                info = os.stat(self.path)
+                if (info.st_dev, info.st_ino) == self._inode:  # only our own socket
+                    os.unlink(self.path)
+            except FileNotFoundError:
+                pass
+            log.info("control_closed", socket=str(self.path))
+
+    def __enter__(self) -> ControlServer:
+        self.start()
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
