@@ -1,0 +1,1 @@
+"""Tests of wheelchaird.evaluate: metrics, planner, reports, calibration, plots."""

@@ -1,0 +1,75 @@
+"""Footprint and segment distances against hand-computed geometry."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from wheelchaird.evaluate.geometry import (
+    Box,
+    Scene,
+    footprint_clearance,
+    point_clearance,
+    segment_clearance,
+    segment_segment_distance,
+)
+
+BOX = Box.from_footprint(1.1, 0.65, 0.3)  # x -0.3..0.8, y -0.325..0.325
+
+
+def wall_scene(*walls: tuple[tuple[float, float], tuple[float, float]], **kw: object) -> Scene:
+    return Scene(walls=np.asarray(walls, dtype=float).reshape(-1, 2, 2), **kw)  # type: ignore[arg-type]
+
+
+def test_front_of_the_chair_to_a_wall_ahead() -> None:
+    scene = wall_scene(((1.0, -5.0), (1.0, 5.0)))
+    assert footprint_clearance(scene, BOX, np.array([[0.0, 0.0, 0.0]]))[0] == pytest.approx(0.2)
+    # Turned to face +y, the same wall is beside the chair: its left side is 1 - 0.325 away.
+    assert footprint_clearance(scene, BOX, np.array([[0.0, 0.0, -math.pi / 2]]))[0] == pytest.approx(0.675)
+
+
+def test_rotated_corner_distance() -> None:
+    scene = wall_scene(((2.0, -5.0), (2.0, 5.0)))
+    theta = 0.3
+    corners = BOX.world_corners((0.0, 0.0, theta))
+    expected = 2.0 - corners[:, 0].max()
+    assert footprint_clearance(scene, BOX, np.array([[0.0, 0.0, theta]]))[0] == pytest.approx(expected)
+
+
+def test_touching_crossing_and_inside_are_zero() -> None:
+    touching = wall_scene(((0.8, -1.0), (0.8, 1.0)))
+    crossing = wall_scene(((0.5, -3.0), (0.5, 3.0)))
+    inside = wall_scene(((0.0, 0.0), (0.1, 0.1)))  # a short wall wholly under the chair
+    pose = np.array([[0.0, 0.0, 0.0]])
+    for scene in (touching, crossing, inside):
+        assert footprint_clearance(scene, BOX, pose)[0] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_circle_and_solid_polygon() -> None:
+    circle = Scene(walls=np.zeros((0, 2, 2)), unmapped_circles=np.array([[2.0, 0.0, 0.5]]))
+    assert footprint_clearance(circle, BOX, np.array([[0.0, 0.0, 0.0]]))[0] == pytest.approx(0.7)
+    big = np.array([[-5.0, -5.0], [5.0, -5.0], [5.0, 5.0], [-5.0, 5.0]])
+    solid = Scene(walls=np.zeros((0, 2, 2)), polygons=(big,))
+    # Wholly inside a piece of furniture: no edge is near, but it is a collision.
+    assert footprint_clearance(solid, BOX, np.array([[0.0, 0.0, 0.0]]))[0] == 0.0
+    assert point_clearance(solid, np.array([[0.0, 0.0], [7.0, 0.0]])).tolist() == [0.0, 2.0]
+
+
+def test_segment_distances() -> None:
+    d = segment_segment_distance(
+        np.array([0.0, 0.0]), np.array([1.0, 0.0]), np.array([0.5, 1.0]), np.array([2.0, 3.0])
+    )
+    assert float(d) == pytest.approx(math.hypot(0.0, 1.0))
+    crossing = segment_segment_distance(
+        np.array([0.0, -1.0]), np.array([0.0, 1.0]), np.array([-1.0, 0.0]), np.array([1.0, 0.0])
+    )
+    assert float(crossing) == 0.0
+    collinear_apart = segment_segment_distance(
+        np.array([0.0, 0.0]), np.array([1.0, 0.0]), np.array([2.0, 0.0]), np.array([3.0, 0.0])
+    )
+    assert float(collinear_apart) == pytest.approx(1.0)
+    scene = wall_scene(((0.0, 1.0), (10.0, 1.0)))
+    moves = segment_clearance(scene, np.array([0.0, 0.0]), np.array([[5.0, 0.0], [5.0, 2.0]]))
+    assert moves.tolist() == pytest.approx([1.0, 0.0])

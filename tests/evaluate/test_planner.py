@@ -1,0 +1,61 @@
+"""The shortest-path reference: exact answers where geometry gives them, clear failures where none."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from wheelchaird.evaluate.geometry import Scene, point_clearance
+from wheelchaird.evaluate.planner import GridPlanner, shortest_path
+from tests.evaluate.handmade import room_walls
+
+ROOM = np.asarray(room_walls(-5, -5, 5, 5), dtype=float)
+
+
+def around_square(radius: float) -> float:
+    """Exact shortest path from (-3, 0) to (3, 0) of a disc around the square |x|, |y| <= 1."""
+    centre_distance = math.hypot(2.0, 1.0)  # start to the corner (-1, 1)
+    tangent = math.sqrt(centre_distance**2 - radius**2)
+    arc = radius * (math.atan2(1.0, 2.0) + math.asin(radius / centre_distance))
+    return 2.0 * (tangent + arc) + 2.0
+
+
+def test_free_space_is_a_straight_line() -> None:
+    plan = shortest_path(Scene(walls=ROOM), (-3.0, -2.0), (3.5, 1.0), radius_m=0.3)
+    assert plan.found
+    assert plan.length_m == pytest.approx(math.hypot(6.5, 3.0), abs=1e-9)
+    assert len(plan.points) == 2
+
+
+def test_around_a_box_matches_the_tangent_and_arc_solution() -> None:
+    square = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
+    planner = GridPlanner(Scene(walls=ROOM, polygons=(square,)), radius_m=0.3, cell_m=0.05)
+    plan = planner.shortest_path((-3.0, 0.0), (3.0, 0.0))
+    assert plan.found
+    # A lower bound of the disc's path (obstacles shrunk by half a cell diagonal)
+    # and no more than a few centimetres of grid error above that bound.
+    assert around_square(planner.threshold_m) - 1e-6 <= plan.length_m <= around_square(0.3) + 0.02
+    # The path goes round the box, never through it, keeping the planner's clearance.
+    dense = np.concatenate([np.linspace(a, b, 50) for a, b in zip(plan.points[:-1], plan.points[1:], strict=True)])
+    assert point_clearance(planner.scene, dense).min() >= planner.threshold_m - 1e-6
+
+
+def test_a_gap_narrower_than_the_chair_is_closed() -> None:
+    # A wall across the room with a 0.5 m gap: too narrow for a 0.6 m disc, open to a 0.4 m one.
+    divider = np.array([[[-5.0, 0.0], [-0.25, 0.0]], [[0.25, 0.0], [5.0, 0.0]]])
+    scene = Scene(walls=np.concatenate([ROOM, divider]))
+    blocked = shortest_path(scene, (0.0, -3.0), (0.0, 3.0), radius_m=0.3)
+    assert not blocked.found
+    assert math.isinf(blocked.length_m)
+    assert "no collision-free path" in blocked.reason
+    opened = shortest_path(scene, (0.0, -3.0), (0.0, 3.0), radius_m=0.2)
+    assert opened.found and opened.length_m == pytest.approx(6.0, abs=1e-6)
+
+
+def test_start_inside_an_obstacle_is_a_clear_failure() -> None:
+    square = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
+    plan = shortest_path(Scene(walls=ROOM, polygons=(square,)), (0.0, 0.0), (3.0, 3.0), radius_m=0.3)
+    assert not plan.found
+    assert "start" in plan.reason and "inside an obstacle" in plan.reason
