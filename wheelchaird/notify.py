@@ -6,10 +6,17 @@ the abstract namespace (a NUL byte). Outside systemd the variable is unset and
 every call is a no-op, so the daemon calls these unconditionally.
 
 How the daemon uses it: `ready()` once the boards answered with the right
-BOARD_ID/FW_VERSION and were put in MODE = STOP; `watchdog()` only from a
-cycle that was healthy (both boards answering, no overrun), at least every
-`watchdog_interval() / 2` seconds, so a hung or sick loop gets the service
-restarted; `status(text)` on a mode change; `stopping()` on SIGTERM.
+BOARD_ID/FW_VERSION and were put in MODE = STOP; `watchdog()` after each
+healthy cycle, at least every `watchdog_interval() / 2` seconds; `status(text)`
+on a mode change; `stopping()` on SIGTERM.
+
+"Healthy" means the daemon's own machinery works: the cycle ran to its end
+and wrote its command (a zero one in `fault` counts), the control thread is
+alive. A lost board is not unhealthy in this sense: it is a state the daemon
+handles itself (zero command, `fault`, re-open in the background, a reason
+in `status`); a systemd restart would only lose that state and, with the
+start checks failing, end in the unit's start limit. So the watchdog catches
+a hung or broken daemon, and the boards' own watchdogs stop the motors.
 """
 
 from __future__ import annotations

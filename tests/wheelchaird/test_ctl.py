@@ -180,3 +180,15 @@ def test_the_console_script_runs_as_a_program(daemon: tuple[str, Daemonish]) -> 
     )
     assert proc.returncode == 0, proc.stderr
     assert handler.requests[-1].model_dump() == {"cmd": "goto", "x": 1.5, "y": 2.5}
+
+
+def test_status_with_nulls_and_missing_fields_still_prints() -> None:
+    text = ctl.format_status(
+        {"ok": True, "mode": "fault", "reason": "pic silent", "pose": [None, 1.0, None],
+         "cov": [[None, 0, 0], [0, -1.0, 0], [0, 0, None]], "goal": None}
+    )
+    assert "mode      fault  (pic silent)" in text
+    assert "x=? m" in text and "θ=? rad (?)" in text
+    assert "σx=? m" in text and "σy=? m" in text and "σθ=?" in text
+    assert "goal      none" in text
+    assert ctl.format_status({"ok": True}) == "mode      ?"
