@@ -169,19 +169,20 @@ def encode_reply(reply: dict[str, Any]) -> bytes:
 @dataclass(eq=False)
 class _Client:
     sock: socket.socket
-    peer: tuple[int, int, int] | None  # pid, uid, gid of the connecting process
+    peer: dict[str, int] | None  # pid, uid, gid of the connecting process
     inbuf: bytearray = field(default_factory=bytearray)
     outbuf: bytearray = field(default_factory=bytearray)
     closing: bool = False  # no more reading; close once outbuf is sent
 
 
-def _peer_credentials(sock: socket.socket) -> tuple[int, int, int] | None:
+def _peer_credentials(sock: socket.socket) -> dict[str, int] | None:
+    """Who connected (pid, uid, gid from SO_PEERCRED), for the log of who commanded what."""
     try:
         raw = sock.getsockopt(socket.SOL_SOCKET, socket.SO_PEERCRED, struct.calcsize("3i"))
     except (OSError, AttributeError):
         return None
     pid, uid, gid = struct.unpack("3i", raw)
-    return pid, uid, gid
+    return {"pid": pid, "uid": uid, "gid": gid}
 
 
 class ControlServer:
@@ -359,7 +360,7 @@ class ControlServer:
     def _answer(self, client: _Client, line: bytes) -> None:
         self._queue(client, self.reply_for(line, client.peer))
 
-    def reply_for(self, line: bytes, peer: tuple[int, int, int] | None = None) -> dict[str, Any]:
+    def reply_for(self, line: bytes, peer: dict[str, int] | None = None) -> dict[str, Any]:
         """The reply to one request line (parsing, the handler, errors); never raises."""
         try:
             request = parse_request(line)

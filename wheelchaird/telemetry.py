@@ -169,6 +169,8 @@ class TelemetryWriter:
             raise RuntimeError(f"telemetry {self.path}: end() before start()")
         if self._ended:
             raise RuntimeError(f"telemetry {self.path}: end() called twice")
+        if "type" in extra:
+            raise ValueError("telemetry end: type is always 'end'")
         self._write({"type": "end", "result": result, "t": t, "reason": reason, **extra})
         self._ended = True
 

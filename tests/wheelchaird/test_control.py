@@ -355,3 +355,24 @@ def test_bad_paths_give_clear_errors(tmp_path: Path, handler: Recorder) -> None:
         ControlServer(ControlSettings(socket=str(tmp_path / "no" / "c.sock")), handler).start()
     with pytest.raises(ControlError, match="too long"):
         ControlServer(ControlSettings(socket=str(tmp_path / ("x" * 120))), handler).start()
+
+
+def test_commands_are_logged_with_who_sent_them(client: Client) -> None:
+    import io
+
+    import structlog
+
+    from wheelchaird.logs import configure_logging
+
+    stream = io.StringIO()
+    configure_logging("info", stream, json=True)
+    try:
+        assert client.ask({"cmd": "goto", "x": 1.0, "y": 2.0})["ok"] is True  # type: ignore[index]
+        assert client.ask({"cmd": "status"})["ok"] is True  # type: ignore[index]  # debug: not logged
+        assert client.ask(b"junk")["ok"] is False  # type: ignore[index]
+    finally:
+        structlog.reset_defaults()
+    events = [json.loads(line) for line in stream.getvalue().splitlines()]
+    assert [e["event"] for e in events] == ["control_request", "control_bad_request"]
+    assert events[0]["request"] == {"cmd": "goto", "x": 1.0, "y": 2.0}
+    assert events[0]["peer"]["uid"] == os.getuid() and events[0]["peer"]["pid"] == os.getpid()

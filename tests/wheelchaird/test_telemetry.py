@@ -288,3 +288,13 @@ def test_a_line_cut_inside_a_multibyte_character_is_truncation(tmp_path: Path) -
     run = read_telemetry(path)
     assert run.truncated and run.cycles == []
     assert os.path.getsize(path) > 0
+
+
+def test_end_may_carry_more_fields_but_not_another_type(tmp_path: Path) -> None:
+    path = tmp_path / "run.jsonl"
+    with TelemetryWriter(path) as writer:
+        writer.start(HEADER)
+        with pytest.raises(ValueError, match="type"):
+            writer.end("arrived", 1.0, "", type="cycle")
+        writer.end("arrived", 1.0, "", distance_m=0.12)
+    assert read_telemetry(path).end == {"type": "end", "result": "arrived", "t": 1.0, "reason": "", "distance_m": 0.12}
