@@ -1,0 +1,345 @@
+"""Vectorised 2-D geometry of the emulated world: sonar cones against surfaces, the footprint against obstacles.
+
+Surfaces are plain numpy arrays: segments ``(N, 4)`` as x1, y1, x2, y2 (walls,
+known polygon edges, unmapped polygon edges), circles ``(M, 3)`` as x, y, r,
+and "edge points" ``(K, 2)``: the corners and free wall ends, which scatter
+sound back from any direction (see docs/chair-and-world.md, sonar model).
+Every query runs over all surfaces at once; nothing loops in Python over
+surfaces.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+# Two segments meeting at less than this angle are one straight wall: their
+# junction is not a corner and does not echo.
+_COLLINEAR_RAD = math.radians(5.0)
+_SAME_POINT_M = 1e-6
+
+
+@dataclass(frozen=True)
+class Echo:
+    """The nearest surface a sonar cone hears: range, surface name, incidence at the echo point."""
+
+    range_m: float
+    name: str
+    incidence_rad: float
+
+
+@dataclass(frozen=True, eq=False)
+class Surfaces:
+    """Every surface of a world, as arrays, with a name per row (for collision reports)."""
+
+    segments: np.ndarray  # (N, 4) x1, y1, x2, y2
+    segment_names: tuple[str, ...]
+    circles: np.ndarray  # (M, 3) x, y, r
+    circle_names: tuple[str, ...]
+    edge_points: np.ndarray  # (K, 2) corners and free ends
+    edge_names: tuple[str, ...]
+    # Derived by build_surfaces, contiguous columns for the cone query:
+    x1: np.ndarray
+    y1: np.ndarray
+    x2: np.ndarray
+    y2: np.ndarray
+    dx: np.ndarray
+    dy: np.ndarray
+    neg_inv_length2: np.ndarray  # -1 / |p2 - p1|^2
+    nx: np.ndarray  # unit normal
+    ny: np.ndarray
+    px: np.ndarray  # edge points
+    py: np.ndarray
+
+    @property
+    def count(self) -> int:
+        """Number of surfaces (segments + circles)."""
+        return len(self.segments) + len(self.circles)
+
+
+def build_surfaces(
+    segments: Sequence[tuple[tuple[float, float], tuple[float, float], str]],
+    circles: Sequence[tuple[float, float, float, str]] = (),
+) -> Surfaces:
+    """Surfaces from named segments ``((x1, y1), (x2, y2), name)`` and circles ``(x, y, r, name)``.
+
+    Edge points are found here: every segment end that is not the junction of
+    two collinear segments (a straight wall drawn in two pieces).
+    """
+    seg = np.array([[a[0], a[1], b[0], b[1]] for a, b, _ in segments], dtype=float).reshape(-1, 4)
+    names = tuple(name for _, _, name in segments)
+    circ = np.array([[x, y, r] for x, y, r, _ in circles], dtype=float).reshape(-1, 3)
+    circ_names = tuple(name for *_, name in circles)
+    points: list[tuple[float, float]] = []
+    point_names: list[str] = []
+    for i in range(len(seg)):
+        for end in (0, 1):
+            p = seg[i, 2 * end : 2 * end + 2]
+            if _is_edge(seg, i, p) and not any(math.dist(p, q) < _SAME_POINT_M for q in points):
+                points.append((float(p[0]), float(p[1])))
+                point_names.append(names[i])
+    edges = np.array(points, dtype=float).reshape(-1, 2)
+    deltas = seg[:, 2:] - seg[:, :2]
+    length = np.hypot(deltas[:, 0], deltas[:, 1])
+    if np.any(length < _SAME_POINT_M):
+        raise ValueError("a segment has zero length")
+    column = np.ascontiguousarray
+    return Surfaces(
+        seg,
+        names,
+        circ,
+        circ_names,
+        edges,
+        tuple(point_names),
+        column(seg[:, 0]),
+        column(seg[:, 1]),
+        column(seg[:, 2]),
+        column(seg[:, 3]),
+        column(deltas[:, 0]),
+        column(deltas[:, 1]),
+        -1.0 / (length * length),
+        -deltas[:, 1] / length,
+        deltas[:, 0] / length,
+        column(edges[:, 0]),
+        column(edges[:, 1]),
+    )
+
+
+def _is_edge(seg: np.ndarray, i: int, p: np.ndarray) -> bool:
+    """True unless point `p` (an end of segment i) only joins segment i to collinear segments."""
+    d_i = seg[i, 2:] - seg[i, :2]
+    joined = False
+    for j in range(len(seg)):
+        if j == i:
+            continue
+        for end in (0, 1):
+            if math.dist(p, seg[j, 2 * end : 2 * end + 2]) < _SAME_POINT_M:
+                d_j = seg[j, 2:] - seg[j, :2]
+                cross = abs(d_i[0] * d_j[1] - d_i[1] * d_j[0])
+                angle = math.asin(min(1.0, cross / (np.linalg.norm(d_i) * np.linalg.norm(d_j))))
+                if angle >= _COLLINEAR_RAD:
+                    return True
+                joined = True
+    return not joined
+
+
+# Sonar cone -------------------------------------------------------------------
+
+
+def cone_echo(
+    surfaces: Surfaces,
+    apex_x: float,
+    apex_y: float,
+    heading: float,
+    half_angle: float,
+    max_range: float,
+    specular_angle: float,
+    edge_echoes: bool = True,
+) -> Echo | None:
+    """The nearest surface point inside the cone (apex, heading ± half_angle, up to max_range) that echoes.
+
+    For each segment the nearest point of it inside the cone is found (the
+    foot of the perpendicular, clamped to the part of the segment inside the
+    cone); a segment is heard only if the incidence there — the angle between
+    the ray and the surface normal, the smallest incidence of any of its points
+    inside the cone — is at most `specular_angle`. Circles likewise (incidence
+    0 when the circle's nearest point is inside the cone). Edge points echo at
+    any incidence when `edge_echoes`. Requires half_angle < π/2.
+    """
+    c, s = math.cos(heading), math.sin(heading)
+    ch, sh = math.cos(half_angle), math.sin(half_angle)
+    # The two boundary rays: left (heading + half) and right (heading - half).
+    lx, ly = c * ch - s * sh, s * ch + c * sh
+    rx, ry = c * ch + s * sh, s * ch - c * sh
+    slope = sh / ch
+    range2 = max_range * max_range
+    cos2_spec = math.cos(specular_angle) ** 2
+    best = math.inf
+    best_name = ""
+    best_inc = 0.0
+
+    # Inside the cone <=> left of the right ray and right of the left ray; for
+    # a point at p - apex = (ex, ey) both tests are linear in (ex, ey):
+    # ex * a + ey * b >= 0.
+    la, lb = slope * c + s, slope * s - c
+    ra, rb = slope * c - s, slope * s + c
+    # One errstate for the whole query: divisions by zero (a segment parallel
+    # to a boundary ray) give inf/nan, which fmax/fmin ignore or which make
+    # the in-cone interval empty, as they should.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        if len(surfaces.segments):
+            ex1 = surfaces.x1 - apex_x
+            ey1 = surfaces.y1 - apex_y
+            ex2 = surfaces.x2 - apex_x
+            ey2 = surfaces.y2 - apex_y
+            l1 = ex1 * la + ey1 * lb
+            l2 = ex2 * la + ey2 * lb
+            r1 = ex1 * ra + ey1 * rb
+            r2 = ex2 * ra + ey2 * rb
+            # p(t) = p1 + t (p2 - p1) is inside the cone for t in [lo, hi]
+            # (empty when both ends are outside the same boundary: then the
+            # crossing lies outside [0, 1] and lo > hi).
+            tl = l1 / (l1 - l2)
+            tr = r1 / (r1 - r2)
+            lo = np.fmax(np.fmax((l1 < 0.0) * tl, (r1 < 0.0) * tr), 0.0)
+            hi = np.fmin(np.fmin(1.0 - (l2 < 0.0) * (1.0 - tl), 1.0 - (r2 < 0.0) * (1.0 - tr)), 1.0)
+            dx, dy = surfaces.dx, surfaces.dy
+            # The nearest point of the in-cone part: the foot of the perpendicular, clamped.
+            t = np.fmin(np.fmax((ex1 * dx + ey1 * dy) * surfaces.neg_inv_length2, lo), hi)
+            qx = ex1 + t * dx
+            qy = ey1 + t * dy
+            dist2 = qx * qx + qy * qy
+            # The normal component of q is the same all along the segment: the
+            # perpendicular distance. cos(incidence) = |perp| / |q|.
+            perp = ex1 * surfaces.nx + ey1 * surfaces.ny
+            perp2 = perp * perp
+            heard = (lo <= hi) & (dist2 <= range2) & (perp2 >= (cos2_spec * (1.0 - 1e-12)) * dist2)
+            d = np.where(heard, dist2, np.inf)
+            i = int(d.argmin())
+            if d[i] < math.inf:
+                best = math.sqrt(float(d[i]))
+                best_name = surfaces.segment_names[i]
+                best_inc = math.acos(min(1.0, math.sqrt(float(perp2[i] / d[i])))) if d[i] > 0 else 0.0
+        circ = surfaces.circles
+        if len(circ):
+            vx = circ[:, 0] - apex_x
+            vy = circ[:, 1] - apex_y
+            r = circ[:, 2]
+            dc = np.hypot(vx, vy)
+            along = vx * c + vy * s
+            across = vy * c - vx * s
+            beta = np.abs(np.arctan2(across, along))
+            gamma = np.arcsin(np.minimum(r / dc, 1.0))
+            inside_axis = beta <= half_angle
+            # Circle straddling the cone's edge: the nearest in-cone point is on the
+            # boundary ray on the circle's side.
+            ex = np.where(across >= 0, lx, rx)
+            ey = np.where(across >= 0, ly, ry)
+            proj = vx * ex + vy * ey
+            disc = r * r - (dc * dc - proj * proj)
+            edge_ok = (~inside_axis) & (beta - gamma <= half_angle) & (disc >= 0) & (proj > 0)
+            root = np.sqrt(np.maximum(disc, 0.0))
+            edge_dist = proj - root
+            # Incidence at that point: ray e against the normal (q - centre) / r.
+            edge_cos = np.abs((edge_dist * ex - vx) * ex + (edge_dist * ey - vy) * ey) / r
+            dist = np.where(inside_axis, np.maximum(dc - r, 0.0), edge_dist)
+            cos_inc = np.where(inside_axis | (dc <= r), 1.0, np.minimum(edge_cos, 1.0))
+            dist = np.where(dc <= r, 0.0, dist)
+            heard = (inside_axis | edge_ok | (dc <= r)) & (dist <= max_range)
+            heard &= cos_inc >= math.cos(specular_angle) - 1e-12
+            if heard.any():
+                d = np.where(heard, dist, np.inf)
+                i = int(d.argmin())
+                if d[i] < best:
+                    best = float(d[i])
+                    best_name = surfaces.circle_names[i]
+                    best_inc = math.acos(float(cos_inc[i]))
+
+        if edge_echoes and len(surfaces.edge_points):
+            ex = surfaces.px - apex_x
+            ey = surfaces.py - apex_y
+            dist2 = ex * ex + ey * ey
+            heard = (ex * la + ey * lb >= 0.0) & (ex * ra + ey * rb >= 0.0) & (dist2 <= range2)
+            d = np.where(heard, dist2, np.inf)
+            i = int(d.argmin())
+            if d[i] < best * best:
+                best = math.sqrt(float(d[i]))
+                best_name = surfaces.edge_names[i]
+                best_inc = 0.0
+
+    if best == math.inf:
+        return None
+    return Echo(best, best_name, best_inc)
+
+
+# Footprint ----------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Footprint:
+    """The chair's rectangle in the body frame: x in [-back, front], y in [-half_width, half_width]."""
+
+    front: float
+    back: float
+    half_width: float
+
+    @property
+    def reach(self) -> float:
+        """Distance from the body origin to the farthest corner: bounds any point's motion per radian."""
+        return math.hypot(max(self.front, self.back), self.half_width)
+
+
+def _to_body(x: np.ndarray, y: np.ndarray, pose: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray]:
+    px, py, theta = pose
+    c, s = math.cos(theta), math.sin(theta)
+    dx, dy = x - px, y - py
+    return dx * c + dy * s, -dx * s + dy * c
+
+
+def _box_distance(bx: np.ndarray, by: np.ndarray, fp: Footprint) -> np.ndarray:
+    """Distance of body-frame points to the rectangle (0 inside)."""
+    ox = np.maximum(np.maximum(-fp.back - bx, bx - fp.front), 0.0)
+    oy = np.maximum(np.abs(by) - fp.half_width, 0.0)
+    return np.hypot(ox, oy)
+
+
+def _segments_hit_box(x1: np.ndarray, y1: np.ndarray, x2: np.ndarray, y2: np.ndarray, fp: Footprint) -> np.ndarray:
+    """Which body-frame segments intersect the rectangle (Liang-Barsky clipping, all at once)."""
+    dx, dy = x2 - x1, y2 - y1
+    lo = np.zeros_like(x1)
+    hi = np.ones_like(x1)
+    ok = np.ones(x1.shape, dtype=bool)
+    for p, q in (
+        (-dx, x1 + fp.back),
+        (dx, fp.front - x1),
+        (-dy, y1 + fp.half_width),
+        (dy, fp.half_width - y1),
+    ):
+        parallel = p == 0
+        ok &= ~(parallel & (q < 0))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r = q / p
+        lo = np.where(~parallel & (p < 0), np.maximum(lo, r), lo)
+        hi = np.where(~parallel & (p > 0), np.minimum(hi, r), hi)
+    return ok & (lo <= hi)
+
+
+def footprint_contact(surfaces: Surfaces, fp: Footprint, pose: tuple[float, float, float]) -> str | None:
+    """Name of a surface the footprint at `pose` touches or overlaps (the closest one), or None."""
+    clearance, name = footprint_clearance(surfaces, fp, pose)
+    return name if clearance <= 0.0 else None
+
+
+def footprint_clearance(surfaces: Surfaces, fp: Footprint, pose: tuple[float, float, float]) -> tuple[float, str]:
+    """(distance from the footprint at `pose` to the nearest surface, its name); 0 when touching."""
+    best = math.inf
+    name = ""
+    seg = surfaces.segments
+    if len(seg):
+        x1, y1 = _to_body(seg[:, 0], seg[:, 1], pose)
+        x2, y2 = _to_body(seg[:, 2], seg[:, 3], pose)
+        hit = _segments_hit_box(x1, y1, x2, y2, fp)
+        if hit.any():
+            return 0.0, surfaces.segment_names[int(np.argmax(hit))]
+        ends = np.minimum(_box_distance(x1, y1, fp), _box_distance(x2, y2, fp))
+        # The box's corners against each segment.
+        cx = np.array([fp.front, fp.front, -fp.back, -fp.back])[:, None]
+        cy = np.array([fp.half_width, -fp.half_width, fp.half_width, -fp.half_width])[:, None]
+        dx, dy = x2 - x1, y2 - y1
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.clip(((cx - x1) * dx + (cy - y1) * dy) / (dx * dx + dy * dy), 0.0, 1.0)
+        corners = np.hypot(x1 + t * dx - cx, y1 + t * dy - cy).min(axis=0)
+        d = np.minimum(ends, corners)
+        i = int(np.argmin(d))
+        best, name = float(d[i]), surfaces.segment_names[i]
+    circ = surfaces.circles
+    if len(circ):
+        bx, by = _to_body(circ[:, 0], circ[:, 1], pose)
+        d = _box_distance(bx, by, fp) - circ[:, 2]
+        i = int(np.argmin(d))
+        if d[i] < best:
+            best, name = float(d[i]), surfaces.circle_names[i]
+    return max(best, 0.0), name

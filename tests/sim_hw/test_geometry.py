@@ -1,0 +1,200 @@
+"""Hand-computed geometry of the sonar cone and of the footprint, and a brute-force check of the cone query."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from sim_hw.geometry import Footprint, build_surfaces, cone_echo, footprint_clearance, footprint_contact
+
+HALF = 0.26  # the chair's sonars
+SPEC = 0.5
+
+
+def wall(x1: float, y1: float, x2: float, y2: float, name: str = "w") -> tuple:
+    return ((x1, y1), (x2, y2), name)
+
+
+def test_wall_straight_ahead_is_at_its_perpendicular_distance() -> None:
+    surfaces = build_surfaces([wall(2.0, -5.0, 2.0, 5.0)])
+    echo = cone_echo(surfaces, 0.0, 0.0, 0.0, HALF, 3.0, SPEC)
+    assert echo is not None
+    assert echo.range_m == pytest.approx(2.0)
+    assert echo.incidence_rad == pytest.approx(0.0, abs=1e-9)
+    assert echo.name == "w"
+
+
+def test_wall_turned_within_the_cone_still_reads_the_perpendicular() -> None:
+    # The wall's normal is 0.2 rad off the axis: inside the 0.26 half-angle.
+    surfaces = build_surfaces([wall(2.0, -5.0, 2.0, 5.0)])
+    echo = cone_echo(surfaces, 0.0, 0.0, 0.2, HALF, 3.0, SPEC)
+    assert echo is not None
+    assert echo.range_m == pytest.approx(2.0)
+
+
+def test_wall_whose_normal_is_outside_the_cone_is_met_at_the_beam_edge() -> None:
+    surfaces = build_surfaces([wall(2.0, -5.0, 2.0, 5.0)])
+    heading = 0.5  # normal 0.5 rad off the axis; nearest in-beam ray is 0.24 off the normal
+    echo = cone_echo(surfaces, 0.0, 0.0, heading, HALF, 3.0, SPEC)
+    assert echo is not None
+    assert echo.range_m == pytest.approx(2.0 / math.cos(heading - HALF))
+    assert echo.incidence_rad == pytest.approx(heading - HALF)
+
+
+def test_wall_beyond_the_specular_angle_returns_no_echo() -> None:
+    surfaces = build_surfaces([wall(2.0, -5.0, 2.0, 5.0)])
+    # Incidence at the nearest in-beam point: 0.8 - 0.26 = 0.54 > 0.5.
+    assert cone_echo(surfaces, 0.0, 0.0, 0.8, HALF, 5.0, SPEC) is None
+    # The same wall is heard once the cut-off allows it.
+    echo = cone_echo(surfaces, 0.0, 0.0, 0.8, HALF, 5.0, 0.6)
+    assert echo is not None
+    assert echo.range_m == pytest.approx(2.0 / math.cos(0.8 - HALF))
+
+
+def test_wall_outside_the_cone_or_beyond_range_returns_no_echo() -> None:
+    surfaces = build_surfaces([wall(2.0, 0.5, 6.0, 0.5)])  # parallel, 0.5 m to the left
+    # The beam (±0.26) meets y = 0.5 only beyond x = 0.5 / tan(0.26) = 1.88: outside [0, 1.5].
+    assert cone_echo(surfaces, 0.0, 0.0, 0.0, HALF, 1.5, math.pi / 2, edge_echoes=False) is None
+    behind = build_surfaces([wall(-2.0, -5.0, -2.0, 5.0)])
+    assert cone_echo(behind, 0.0, 0.0, 0.0, HALF, 5.0, SPEC) is None
+    far = build_surfaces([wall(3.5, -5.0, 3.5, 5.0)])
+    assert cone_echo(far, 0.0, 0.0, 0.0, HALF, 3.0, SPEC) is None
+
+
+def test_circle_ahead_and_at_the_beam_edge() -> None:
+    surfaces = build_surfaces([], [(2.0, 0.0, 0.3, "person")])
+    echo = cone_echo(surfaces, 0.0, 0.0, 0.0, HALF, 3.0, SPEC)
+    assert echo is not None and echo.name == "person"
+    assert echo.range_m == pytest.approx(1.7)
+    # Centre 0.35 rad off the axis: outside the cone, but the disc reaches into it;
+    # the nearest in-cone point is on the boundary ray at 0.26.
+    cx, cy = 2.0 * math.cos(0.35), 2.0 * math.sin(0.35)
+    surfaces = build_surfaces([], [(cx, cy, 0.3, "person")])
+    echo = cone_echo(surfaces, 0.0, 0.0, 0.0, HALF, 3.0, math.pi / 2)
+    ex, ey = math.cos(HALF), math.sin(HALF)
+    proj = cx * ex + cy * ey
+    expected = proj - math.sqrt(0.3**2 - (4.0 - proj**2))
+    assert echo is not None
+    assert echo.range_m == pytest.approx(expected)
+    # A disc entirely outside the beam is not heard.
+    far_side = build_surfaces([], [(2.0 * math.cos(0.6), 2.0 * math.sin(0.6), 0.3, "p")])
+    assert cone_echo(far_side, 0.0, 0.0, 0.0, HALF, 3.0, math.pi / 2) is None
+
+
+def test_the_nearest_of_several_surfaces_wins() -> None:
+    surfaces = build_surfaces(
+        [wall(2.5, -5.0, 2.5, 5.0, "far wall"), wall(1.2, -0.2, 1.2, 0.2, "box face")],
+        [(1.8, 0.1, 0.2, "bin")],
+    )
+    echo = cone_echo(surfaces, 0.0, 0.0, 0.0, HALF, 3.0, SPEC, edge_echoes=False)
+    assert echo is not None
+    assert echo.name == "box face"
+    assert echo.range_m == pytest.approx(1.2)
+
+
+def test_convex_corner_seen_between_two_specular_faces_echoes_from_its_edge() -> None:
+    # A box corner pointing at the sensor: both faces at 45 deg, beyond the
+    # specular cut-off; the corner itself scatters back.
+    corner = (2.0, 0.0)
+    surfaces = build_surfaces([((3.0, -1.0), corner, "box"), (corner, (3.0, 1.0), "box")])
+    echo = cone_echo(surfaces, 0.0, 0.0, 0.0, HALF, 3.0, SPEC)
+    assert echo is not None
+    assert echo.range_m == pytest.approx(2.0)
+    assert cone_echo(surfaces, 0.0, 0.0, 0.0, HALF, 3.0, SPEC, edge_echoes=False) is None
+
+
+def test_concave_room_corner_returns_the_nearest_heard_point() -> None:
+    # Looking into the corner (2, 2) along the diagonal: each wall's nearest
+    # in-beam point is on the beam edge nearer its normal, incidence π/4 - 0.26 < 0.6.
+    surfaces = build_surfaces([wall(2.0, -3.0, 2.0, 2.0, "east"), wall(2.0, 2.0, -3.0, 2.0, "north")])
+    echo = cone_echo(surfaces, 0.0, 0.0, math.pi / 4, HALF, 4.0, 0.6, edge_echoes=False)
+    assert echo is not None
+    assert echo.range_m == pytest.approx(2.0 / math.cos(math.pi / 4 - HALF))
+    # The corner point itself (2√2 away) is farther than the walls' beam-edge points.
+    assert echo.range_m < 2.0 * math.sqrt(2.0)
+
+
+def test_a_straight_wall_in_two_pieces_has_no_edge_at_the_joint() -> None:
+    surfaces = build_surfaces([wall(0.0, 0.0, 1.0, 0.0), wall(1.0, 0.0, 2.0, 0.0), wall(2.0, 0.0, 2.0, 1.0)])
+    points = {tuple(p) for p in surfaces.edge_points.tolist()}
+    assert points == {(0.0, 0.0), (2.0, 0.0), (2.0, 1.0)}
+
+
+def _brute_force(segments: list, apex: tuple, heading: float, half: float, max_range: float) -> float | None:
+    best = math.inf
+    for (x1, y1), (x2, y2), _ in segments:
+        t = np.linspace(0.0, 1.0, 4001)
+        x = x1 + t * (x2 - x1) - apex[0]
+        y = y1 + t * (y2 - y1) - apex[1]
+        angle = np.abs(np.angle(np.exp(1j * (np.arctan2(y, x) - heading))))
+        d = np.hypot(x, y)
+        ok = (angle <= half) & (d <= max_range)
+        if ok.any():
+            best = min(best, float(d[ok].min()))
+    return None if best == math.inf else best
+
+
+coord = st.floats(-4.0, 4.0, allow_nan=False)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    segs=st.lists(st.tuples(coord, coord, coord, coord), min_size=1, max_size=5),
+    heading=st.floats(-math.pi, math.pi),
+)
+def test_cone_query_matches_a_brute_force_search(segs: list, heading: float) -> None:
+    segments = [((a, b), (c, d), f"s{i}") for i, (a, b, c, d) in enumerate(segs) if math.hypot(a - c, b - d) > 0.1]
+    if not segments:
+        return
+    surfaces = build_surfaces(segments)
+    echo = cone_echo(surfaces, 0.1, -0.2, heading, HALF, 3.0, math.pi / 2, edge_echoes=False)
+    expected = _brute_force(segments, (0.1, -0.2), heading, HALF, 3.0)
+    if expected is None:
+        # Sampling can only miss a sliver of a segment inside the cone: then a
+        # slightly wider cone's samples must find the exact answer's point.
+        if echo is not None:
+            wider = _brute_force(segments, (0.1, -0.2), heading, HALF + 0.01, 3.01)
+            assert wider is not None and wider <= echo.range_m + 0.01
+    else:
+        assert echo is not None
+        # The exact answer is never farther than a sampled one, and samples are at most 11.4 m / 4000 apart.
+        assert echo.range_m <= expected + 1e-9
+        assert echo.range_m >= expected - 12.0 / 4000
+
+
+FP = Footprint(front=0.8, back=0.3, half_width=0.325)
+
+
+def test_footprint_clearance_to_a_wall_ahead_and_its_contact() -> None:
+    surfaces = build_surfaces([wall(1.5, -5.0, 1.5, 5.0, "wall")])
+    clearance, name = footprint_clearance(surfaces, FP, (0.0, 0.0, 0.0))
+    assert clearance == pytest.approx(0.7) and name == "wall"
+    assert footprint_contact(surfaces, FP, (0.0, 0.0, 0.0)) is None
+    assert footprint_contact(surfaces, FP, (0.75, 0.0, 0.0)) == "wall"
+    # Turned by 90 deg the chair's side faces the wall: 1.5 - 0.325.
+    assert footprint_clearance(surfaces, FP, (0.0, 0.0, math.pi / 2))[0] == pytest.approx(1.5 - 0.325)
+
+
+def test_footprint_corner_against_a_diagonal_wall() -> None:
+    # Line x + y = 2: the front-left corner (0.8, 0.325) is the nearest point.
+    surfaces = build_surfaces([wall(2.0, 0.0, 0.0, 2.0, "diagonal")])
+    expected = (2.0 - 0.8 - 0.325) / math.sqrt(2.0)
+    assert footprint_clearance(surfaces, FP, (0.0, 0.0, 0.0))[0] == pytest.approx(expected)
+
+
+def test_a_segment_wholly_inside_the_footprint_is_a_contact() -> None:
+    surfaces = build_surfaces([wall(0.1, -0.1, 0.2, 0.1, "stick")])
+    assert footprint_contact(surfaces, FP, (0.0, 0.0, 0.0)) == "stick"
+
+
+def test_footprint_against_circles() -> None:
+    surfaces = build_surfaces([], [(0.0, 1.0, 0.2, "person")])
+    clearance, name = footprint_clearance(surfaces, FP, (0.0, 0.0, 0.0))
+    assert name == "person" and clearance == pytest.approx(1.0 - 0.325 - 0.2)
+    assert footprint_contact(surfaces, FP, (0.0, 0.5, 0.0)) == "person"
+    empty = build_surfaces([])
+    assert footprint_clearance(empty, FP, (0.0, 0.0, 0.0))[0] == math.inf
