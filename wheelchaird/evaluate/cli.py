@@ -1,0 +1,164 @@
+"""`wheelchair-eval`: run scenarios and report, plot a run, compare two reports, calibrate the EKF's noise.
+
+    wheelchair-eval run SCENARIO... [--seeds N] [--jobs J] [--out DIR] [--runs]
+    wheelchair-eval metrics TELEMETRY... [--scenario FILE | --map FILE]
+    wheelchair-eval plot TELEMETRY [-o FILE.png] [--scenario FILE | --map FILE]
+    wheelchair-eval compare A/report.json B/report.json
+    wheelchair-eval calibrate TELEMETRY [--skip SECONDS]
+
+Exit status: 0 when every run arrived without a collision (run), or the
+command did its work; 1 when some run failed; 2 on bad input (a file that
+cannot be read, a bad option), with the file and the problem on stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from wheelchaird.errors import ConfigError
+from wheelchaird.evaluate.metrics import RunMetrics
+
+__all__ = ["main"]
+
+
+def _progress(stream: object) -> object:
+    tty = getattr(stream, "isatty", lambda: False)()
+
+    def show(done: int, total: int, m: RunMetrics) -> None:
+        width = 24
+        filled = int(width * done / total)
+        bar = "#" * filled + "." * (width - filled)
+        what = f"{m.scenario} seed {m.seed}: {m.result}"
+        if m.time_to_goal_s is not None:
+            what += f" in {m.time_to_goal_s:.0f} s"
+        line = f"[{bar}] {done}/{total} {what}"
+        if tty:
+            print(f"\r{line:<100.100}", end="" if done < total else "\n", file=stream, flush=True)  # type: ignore[arg-type]
+        else:
+            print(line, file=stream, flush=True)  # type: ignore[arg-type]
+
+    return show
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from wheelchaird.evaluate.report import build_report, format_table, write_report  # noqa: PLC0415
+    from wheelchaird.evaluate.runner import plan_jobs, run_jobs  # noqa: PLC0415
+
+    jobs = plan_jobs(args.scenarios, args.seeds, args.out)
+    workers = args.jobs or max(os.cpu_count() or 1, 1)
+    print(f"{len(jobs)} runs ({len(args.scenarios)} scenarios x {args.seeds} seeds), {workers} processes", file=sys.stderr)
+    runs = run_jobs(jobs, workers, progress=_progress(sys.stderr))  # type: ignore[arg-type]
+    report = build_report(runs, seeds=args.seeds, scenario_files=[str(Path(s).resolve()) for s in args.scenarios])
+    json_path, csv_path = write_report(report, args.out)
+    print(format_table(report, runs=args.runs))
+    print(f"\nreport: {json_path}  {csv_path}")
+    ok = all(r.result == "arrived" and r.collisions == 0 for r in runs)
+    return 0 if ok else 1
+
+
+def _scene_override(args: argparse.Namespace) -> object:
+    from wheelchaird.evaluate.scene import scene_from_files  # noqa: PLC0415
+
+    if args.scenario or args.map:
+        return scene_from_files(scenario_path=args.scenario, map_path=args.map)
+    return None
+
+
+def _cmd_metrics(args: argparse.Namespace) -> int:
+    from wheelchaird.evaluate.metrics import metrics_from_file  # noqa: PLC0415
+    from wheelchaird.evaluate.report import build_report, format_table  # noqa: PLC0415
+
+    scene = _scene_override(args)
+    runs = [metrics_from_file(p, scene=scene, scenario=Path(p).stem) for p in args.telemetry]  # type: ignore[arg-type]
+    if args.json:
+        print(json.dumps([r.as_dict() for r in runs], indent=2))
+    else:
+        print(format_table(build_report(runs), runs=True))
+    return 0
+
+
+def _cmd_plot(args: argparse.Namespace) -> int:
+    from wheelchaird.evaluate.plot import plot_telemetry  # noqa: PLC0415
+
+    out, note = plot_telemetry(args.telemetry, args.output, scene=_scene_override(args))  # type: ignore[arg-type]
+    if note:
+        print(f"wheelchair-eval plot: {note}", file=sys.stderr)
+    print(out)
+    return 0
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from wheelchaird.evaluate.report import compare_reports, format_comparison, load_report  # noqa: PLC0415
+
+    a, b = load_report(args.a), load_report(args.b)
+    print(format_comparison(compare_reports(a, b, rel_tol=args.tolerance), str(args.a), str(args.b)))
+    return 0
+
+
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    from wheelchaird.evaluate.calibrate import calibrate, format_calibration  # noqa: PLC0415
+    from wheelchaird.evaluate.trace import load_trace  # noqa: PLC0415
+
+    print(format_calibration(calibrate(load_trace(args.telemetry), skip_s=args.skip)))
+    return 0
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="wheelchair-eval", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    run = sub.add_parser("run", help="drive scenarios in lock-step and report")
+    run.add_argument("scenarios", nargs="+", metavar="SCENARIO", help="scenario TOML files")
+    run.add_argument("--seeds", type=int, default=1, help="runs per scenario: its seed and the next ones (default 1)")
+    run.add_argument("--jobs", type=int, default=0, help="parallel processes (default: one per CPU)")
+    run.add_argument("--out", type=Path, default=Path("eval-out"), help="report directory (default eval-out)")
+    run.add_argument("--runs", action="store_true", help="also print a line per run")
+    run.set_defaults(func=_cmd_run)
+
+    metrics = sub.add_parser("metrics", help="measure recorded telemetry files")
+    metrics.add_argument("telemetry", nargs="+", type=Path)
+    metrics.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    metrics.set_defaults(func=_cmd_metrics)
+
+    plot = sub.add_parser("plot", help="draw one run (needs the plot extra: matplotlib)")
+    plot.add_argument("telemetry", type=Path)
+    plot.add_argument("-o", "--output", type=Path, default=None, help="picture file (default: TELEMETRY.png)")
+    plot.set_defaults(func=_cmd_plot)
+
+    for p in (metrics, plot):
+        p.add_argument("--scenario", type=Path, default=None, help="the world, if the header's paths do not resolve")
+        p.add_argument("--map", type=Path, default=None, help="a bare map instead of a scenario")
+
+    compare = sub.add_parser("compare", help="per scenario, what got better and what got worse")
+    compare.add_argument("a", type=Path, metavar="A/report.json")
+    compare.add_argument("b", type=Path, metavar="B/report.json")
+    compare.add_argument("--tolerance", type=float, default=0.02, help="relative change counted as no change")
+    compare.set_defaults(func=_cmd_compare)
+
+    cal = sub.add_parser("calibrate", help="eq. 19-20: sensor noise from a still recording, as config values")
+    cal.add_argument("telemetry", type=Path)
+    cal.add_argument("--skip", type=float, default=0.0, help="seconds at the start to leave out (settling)")
+    cal.set_defaults(func=_cmd_calibrate)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the `wheelchair-eval` console script."""
+    args = _parser().parse_args(argv)
+    try:
+        return int(args.func(args))
+    except (ConfigError, ValueError, OSError) as exc:
+        print(f"wheelchair-eval {args.command}: {exc}", file=sys.stderr)
+        return 2
+    except RuntimeError as exc:  # PlotUnavailable and other refusals with a clear message
+        print(f"wheelchair-eval {args.command}: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,142 @@
+"""Runs many scenario x seed combinations in lock-step, in parallel processes, and measures each.
+
+Each job drives one scenario with one seed through `wheelchaird.emulate`
+(the only daemon module that reaches the emulator), writes its telemetry to
+`OUT/telemetry/NAME-seedS.jsonl` and computes its metrics in the same worker
+process (the planner's grid is built once per scenario and process). A job
+that raises is reported as result `error` with the exception as its reason:
+one broken run never loses the others.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+from wheelchaird.evaluate.geometry import Box, Scene
+from wheelchaird.evaluate.metrics import RunMetrics, compute_metrics
+from wheelchaird.evaluate.planner import GridPlanner
+from wheelchaird.evaluate.scene import load_scenario_file, scene_from_files
+from wheelchaird.evaluate.trace import load_trace
+
+__all__ = ["Job", "error_metrics", "plan_jobs", "run_job", "run_jobs"]
+
+
+@dataclass(frozen=True)
+class Job:
+    """One run: a scenario file, a seed, where its telemetry goes."""
+
+    scenario: Path
+    name: str
+    seed: int
+    telemetry: Path
+
+
+def plan_jobs(scenarios: Sequence[str | os.PathLike[str]], seeds: int, out_dir: str | os.PathLike[str]) -> list[Job]:
+    """scenario x seeds jobs: the scenario's own seed, then the next seeds-1 integers."""
+    if seeds < 1:
+        raise ValueError(f"--seeds must be at least 1, got {seeds}")
+    jobs = []
+    names: set[str] = set()
+    for path in scenarios:
+        path = Path(path).resolve()
+        spec, _ = load_scenario_file(path)  # fail before any run on a bad file
+        name = spec.name or path.stem
+        if name in names:
+            name = f"{name}-{path.stem}"
+        names.add(name)
+        for i in range(seeds):
+            seed = spec.seed + i
+            jobs.append(Job(path, name, seed, Path(out_dir) / "telemetry" / f"{name}-seed{seed}.jsonl"))
+    return jobs
+
+
+@lru_cache(maxsize=8)
+def _world(scenario: Path) -> Scene:
+    return scene_from_files(scenario_path=scenario)
+
+
+@lru_cache(maxsize=8)
+def _planner(scenario: Path, box: Box) -> GridPlanner:
+    return GridPlanner(_world(scenario), box.inscribed_radius)
+
+
+def _drive(job: Job) -> None:
+    """Drive the scenario in lock-step with the seed, writing telemetry (through wheelchaird.emulate)."""
+    from wheelchaird import emulate  # noqa: PLC0415  (the emulator only when a run is asked for)
+
+    job.telemetry.parent.mkdir(parents=True, exist_ok=True)
+    emulate.run_scenario(job.scenario, seed=job.seed, telemetry=job.telemetry)
+
+
+def run_job(job: Job, drive: Callable[[Job], None] = _drive) -> RunMetrics:
+    """Drive one job and measure it; any failure becomes an `error` row."""
+    try:
+        drive(job)
+        trace = load_trace(job.telemetry)
+        return compute_metrics(
+            trace, _world(job.scenario), planner=_planner(job.scenario, trace.box), scenario=job.name, seed=job.seed
+        )
+    except Exception as exc:  # noqa: BLE001  (a broken run is a result, not the end of the campaign)
+        return error_metrics(job, f"{type(exc).__name__}: {exc}")
+
+
+def error_metrics(job: Job, reason: str) -> RunMetrics:
+    """The report row of a run that could not be driven or measured."""
+    return RunMetrics(
+        scenario=job.name,
+        seed=job.seed,
+        telemetry=str(job.telemetry),
+        result="error",
+        reason=reason,
+        cycles=0,
+        sim_time_s=None,
+        time_to_goal_s=None,
+        path_source="",
+        path_length_m=None,
+        shortest_path_m=None,
+        path_length_ratio=None,
+        min_clearance_m=None,
+        collisions=0,
+        ekf_rmse_m=None,
+        ekf_final_error_m=None,
+        odom_rmse_m=None,
+        odom_final_error_m=None,
+        mean_nees=None,
+        compute_ms_p99=None,
+        latency_ms_p50=None,
+    )
+
+
+def run_jobs(
+    jobs: Sequence[Job],
+    workers: int,
+    progress: Callable[[int, int, RunMetrics], None] | None = None,
+    drive: Callable[[Job], None] = _drive,
+) -> list[RunMetrics]:
+    """Every job, `workers` processes at a time (1: in this process); results in job order."""
+    results: dict[int, RunMetrics] = {}
+    done = 0
+    if workers <= 1 or len(jobs) <= 1:
+        for i, job in enumerate(jobs):
+            results[i] = run_job(job, drive)
+            done += 1
+            if progress:
+                progress(done, len(jobs), results[i])
+    else:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            futures = {pool.submit(run_job, job, drive): i for i, job in enumerate(jobs)}
+            for future in as_completed(futures):
+                i = futures[future]
+                try:
+                    results[i] = future.result()
+                except Exception as exc:  # noqa: BLE001  (a worker that died)
+                    results[i] = error_metrics(jobs[i], f"worker failed: {type(exc).__name__}: {exc}")
+                done += 1
+                if progress:
+                    progress(done, len(jobs), results[i])
+    return [results[i] for i in range(len(jobs))]
