@@ -3,8 +3,8 @@
 `configure_logging()` once at start. Not on a terminal (under systemd, piped,
 redirected) each event is one JSON object a line; when stderr is the journal
 ($JOURNAL_STREAM names it) each line also starts with a `<N>` syslog priority,
-so `journalctl -p warning -u wheelchaird` filters by level (the unit sets
-SyslogLevelPrefix=yes, the default). On a terminal: a readable console line.
+so `journalctl -p warning -u wheelchaird` filters by level (systemd's
+SyslogLevelPrefix= is on by default). On a terminal: a readable console line.
 
 Log events, not cycles: the per-cycle record is telemetry's job. The event
 names the daemon uses (keep to these, add new ones here):
@@ -29,6 +29,7 @@ names the daemon uses (keep to these, add new ones here):
     control_listening / control_request / control_bad_request / control_refused /
     control_handler_error / control_client_rejected / control_closed   (wheelchaird.control)
     telemetry_opened     path=
+    telemetry_failed     path= error=                     disk trouble; the run goes on without it
     stopping             signal=                          SIGTERM/SIGINT (sd STOPPING=1)
     stopped              result=
 """

@@ -17,7 +17,10 @@ Writing:
   `RESULTS`); anything else is a `ValueError`, not a silently odd file;
 - an existing file is never overwritten: it is renamed to `FILE.1` (and
   `FILE.1` to `FILE.2`, ...; `keep_previous` of them are kept), so the record
-  of the run before a crash and restart survives the restart.
+  of the run before a crash and restart survives the restart;
+- disk trouble (full, gone) raises `OSError` from the call that hit it: the
+  daemon decides (log `telemetry_failed` once and drive on without it: the
+  record is not a safety function).
 """
 
 from __future__ import annotations
