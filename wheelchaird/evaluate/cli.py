@@ -1,6 +1,6 @@
 """`wheelchair-eval`: run scenarios and report, plot a run, compare two reports, calibrate the EKF's noise.
 
-    wheelchair-eval run SCENARIO... [--seeds N] [--jobs J] [--out DIR] [--runs]
+    wheelchair-eval run SCENARIO... [--seeds N] [--jobs J] [--out DIR] [--runs] [--config FILE]
     wheelchair-eval metrics TELEMETRY... [--scenario FILE | --map FILE]
     wheelchair-eval plot TELEMETRY [-o FILE.png] [--scenario FILE | --map FILE]
     wheelchair-eval compare A/report.json B/report.json
@@ -49,7 +49,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from wheelchaird.evaluate.report import build_report, format_table, write_report  # noqa: PLC0415
     from wheelchaird.evaluate.runner import plan_jobs, run_jobs  # noqa: PLC0415
 
-    jobs = plan_jobs(args.scenarios, args.seeds, args.out)
+    jobs = plan_jobs(args.scenarios, args.seeds, args.out, args.config)
     workers = args.jobs or max(os.cpu_count() or 1, 1)
     print(f"{len(jobs)} runs ({len(args.scenarios)} scenarios x {args.seeds} seeds), {workers} processes", file=sys.stderr)
     runs = run_jobs(jobs, workers, progress=_progress(sys.stderr))  # type: ignore[arg-type]
@@ -118,6 +118,7 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--jobs", type=int, default=0, help="parallel processes (default: one per CPU)")
     run.add_argument("--out", type=Path, default=Path("eval-out"), help="report directory (default eval-out)")
     run.add_argument("--runs", action="store_true", help="also print a line per run")
+    run.add_argument("--config", type=Path, default=None, help="the daemon's config (default config/wheelchaird.toml)")
     run.set_defaults(func=_cmd_run)
 
     metrics = sub.add_parser("metrics", help="measure recorded telemetry files")

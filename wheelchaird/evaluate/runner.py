@@ -10,7 +10,11 @@ one broken run never loses the others.
 
 from __future__ import annotations
 
+import io
+import json
 import os
+import re
+import sys
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
@@ -34,9 +38,15 @@ class Job:
     name: str
     seed: int
     telemetry: Path
+    config: Path | None = None  # the daemon's config; None: config/wheelchaird.toml
 
 
-def plan_jobs(scenarios: Sequence[str | os.PathLike[str]], seeds: int, out_dir: str | os.PathLike[str]) -> list[Job]:
+def plan_jobs(
+    scenarios: Sequence[str | os.PathLike[str]],
+    seeds: int,
+    out_dir: str | os.PathLike[str],
+    config: str | os.PathLike[str] | None = None,
+) -> list[Job]:
     """scenario x seeds jobs: the scenario's own seed, then the next seeds-1 integers."""
     if seeds < 1:
         raise ValueError(f"--seeds must be at least 1, got {seeds}")
@@ -51,7 +61,8 @@ def plan_jobs(scenarios: Sequence[str | os.PathLike[str]], seeds: int, out_dir: 
         names.add(name)
         for i in range(seeds):
             seed = spec.seed + i
-            jobs.append(Job(path, name, seed, Path(out_dir) / "telemetry" / f"{name}-seed{seed}.jsonl"))
+            telemetry = Path(out_dir).resolve() / "telemetry" / f"{name}-seed{seed}.jsonl"
+            jobs.append(Job(path, name, seed, telemetry, Path(config).resolve() if config else None))
     return jobs
 
 
@@ -65,12 +76,43 @@ def _planner(scenario: Path, box: Box) -> GridPlanner:
     return GridPlanner(_world(scenario), box.inscribed_radius)
 
 
+def scenario_with_seed(scenario: Path, seed: int, out_dir: Path) -> Path:
+    """The scenario file itself if it has this seed, else a copy with the seed (and its map absolute).
+
+    `wheelchaird.emulate` takes the seed from the file, so another seed needs
+    another file; only the top-level `seed` and `map` lines are rewritten,
+    and the copy is read back to prove it says what was meant.
+    """
+    spec, map_path = load_scenario_file(scenario)
+    if spec.seed == seed:
+        return scenario
+    lines = scenario.read_text().splitlines()
+    top = next((i for i, line in enumerate(lines) if re.match(r"\s*\[", line)), len(lines))
+    head = [line for line in lines[:top] if not re.match(r"\s*(seed|map)\s*=", line)]
+    head += [f"seed = {seed}", f"map = {json.dumps(str(map_path))}"]
+    copy = out_dir / "scenarios" / f"{scenario.stem}-seed{seed}.toml"
+    copy.parent.mkdir(parents=True, exist_ok=True)
+    copy.write_text("\n".join(head + lines[top:]) + "\n")
+    check, check_map = load_scenario_file(copy)
+    if check.seed != seed or check_map != map_path:
+        raise ValueError(f"{scenario}: could not write a copy with seed {seed} ({copy})")
+    return copy
+
+
 def _drive(job: Job) -> None:
     """Drive the scenario in lock-step with the seed, writing telemetry (through wheelchaird.emulate)."""
     from wheelchaird import emulate  # noqa: PLC0415  (the emulator only when a run is asked for)
+    from wheelchaird.config import load_config  # noqa: PLC0415
+    from wheelchaird.logs import configure_logging  # noqa: PLC0415
+    from wheelchaird.telemetry import TelemetryWriter  # noqa: PLC0415
 
+    configure_logging("error", sys.stderr)  # the report carries the story; keep the progress readable
+    out_dir = job.telemetry.parent.parent
     job.telemetry.parent.mkdir(parents=True, exist_ok=True)
-    emulate.run_scenario(job.scenario, seed=job.seed, telemetry=job.telemetry)
+    scenario = scenario_with_seed(job.scenario, job.seed, out_dir)
+    config = load_config(job.config) if job.config is not None else load_config()
+    with TelemetryWriter(job.telemetry, keep_previous=0) as writer:
+        emulate.run_scenario(config, scenario, fast=True, telemetry=writer, out=io.StringIO())
 
 
 def run_job(job: Job, drive: Callable[[Job], None] = _drive) -> RunMetrics:
