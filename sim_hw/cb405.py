@@ -1,0 +1,307 @@
+"""The CB405 motion board's firmware, emulated: modes, command watchdog, joystick override, e-stop and
+the wheel-speed ramp, as the spec's Behaviour section says. A time-driven state machine: time is passed
+in (`advance(t)`, `handle(request, t)`), the world is read through a Cb405Plant.
+
+Choices the spec leaves to the firmware (documented here, tested in tests/sim_hw/test_cb405.py):
+- Wheel speeds ramp toward their target, each by at most ACCEL_LIMIT mm/s per second; ESTOP, a motor
+  fault and a power cycle cut the motors at once (no ramp).
+- AUTO applies setpoints only from a command received in AUTO with the watchdog armed. Entering AUTO
+  (MODE = 1 from another mode, or re-arming after a trip) starts from setpoints 0 and restarts the
+  watchdog: setpoints stored in STOP, MANUAL or while tripped are never replayed.
+- Any accepted MODE write ends the watchdog latch (1 re-arms it); nothing else clears it.
+- The joystick is deflected when |JOY_X| or |JOY_Y| exceeds JOY_DEADBAND (per mille). MANUAL mapping:
+  each axis inside the deadband counts as 0; forward = y * manual_max_mm_s, turn = x * manual_turn_mm_s,
+  left = forward + turn, right = forward - turn (x > 0 turns right), both scaled down together so
+  neither exceeds manual_max_mm_s; ramped like AUTO. Releasing the joystick ramps to 0 (still MANUAL).
+- MODE (0x103) reads back the mode the board is in, like MODE_ACTIVE.
+- MODE writes: refused 0x03 with anything but 0 while ESTOP is pressed, 0x03 with anything but 2 in
+  MANUAL while the joystick is deflected, 0x04 (cannot perform) for AUTO or MANUAL under a motor fault.
+- MOTORS_ENABLED: no ESTOP, no motor fault, and the board is driving (a mode other than STOP, or still
+  ramping down in STOP). BATTERY_LOW below battery_low_mv.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+from firmware_protocol.errors import RegisterError
+from firmware_protocol.frames import ExceptionCode
+from firmware_protocol.registers import (
+    CB405_BOARD_ID,
+    CB405_HOLDING,
+    CB405_INPUTS,
+    FW_VERSION,
+    Cb405Inputs,
+    Cb405Status,
+    Mode,
+    encode_cb405_inputs,
+)
+from sim_hw.plant import Cb405Plant
+from sim_hw.slave import RegisterBoard
+
+# Snap a wheel to its target when this close (mm/s): float rounding of the ramp's end time.
+_SNAP_MM_S = 1e-6
+
+
+@dataclass(frozen=True, slots=True)
+class AppliedCommand:
+    """A setpoint pair the board actually applied (in AUTO, watchdog armed)."""
+
+    t: float
+    seq: int
+    left_mm_s: int
+    right_mm_s: int
+    mode: Mode
+
+
+class Cb405Firmware(RegisterBoard):
+    """The motion board. `wheel_output()` is what its motor controller drives now (configured-wheel m/s)."""
+
+    inputs_map = CB405_INPUTS
+    holding_map = CB405_HOLDING
+
+    def __init__(
+        self,
+        plant: Cb405Plant,
+        *,
+        t0: float = 0.0,
+        manual_max_mm_s: float = 250.0,
+        manual_turn_mm_s: float = 125.0,
+        battery_low_mv: int = 22000,
+        log_size: int = 100_000,
+    ) -> None:
+        if not (manual_max_mm_s > 0 and manual_turn_mm_s >= 0):
+            raise ValueError("cb405: manual_max_mm_s must be > 0 and manual_turn_mm_s >= 0")
+        self.plant = plant
+        self.manual_max_mm_s = float(manual_max_mm_s)
+        self.manual_turn_mm_s = float(manual_turn_mm_s)
+        self.battery_low_mv = int(battery_low_mv)
+        # Every setpoint pair applied in AUTO, bounded; `commands_applied` counts them all.
+        self.applied_commands: deque[AppliedCommand] = deque(maxlen=log_size)
+        self.commands_applied = 0
+        self.resets = 0
+        self.reset(t0)
+        self.resets = 0
+
+    # ------------------------------------------------------------------ state
+    def reset(self, t: float) -> None:
+        """Power cycle at `t`: registers to reset values, STOP, motors off at once, TICK_MS and encoders from 0."""
+        self.resets += 1
+        self._t = float(t)
+        self._t_reset = float(t)
+        self._enc_offset = tuple(self.plant.encoder_counts())
+        self._holding: dict[str, int] = CB405_HOLDING.reset_values()
+        self._mode = Mode.STOP
+        self._tripped = False
+        self._last_feed_t = float(t)
+        self._target_mm_s = (0.0, 0.0)
+        self._out_mm_s = [0.0, 0.0]
+        self._cmd_seq_applied = 0
+        self._estop = False
+        self._fault = False
+        self._joy = (0, 0)
+        self._sample()
+
+    @property
+    def mode(self) -> Mode:
+        """The mode the board is in (MODE_ACTIVE)."""
+        return self._mode
+
+    @property
+    def watchdog_tripped(self) -> bool:
+        """The latched WATCHDOG_TRIPPED bit."""
+        return self._tripped
+
+    @property
+    def time(self) -> float:
+        """The board's time: the last `t` it was advanced to."""
+        return self._t
+
+    def holding(self, name: str) -> int:
+        """A holding register's value by name (interpreted: signed for CMD_LEFT/CMD_RIGHT)."""
+        CB405_HOLDING.by_name(name)
+        return self._holding[name]
+
+    def wheel_output(self) -> tuple[float, float]:
+        """(left, right) speeds the motor controller drives now, m/s of the board's configured wheels."""
+        return (self._out_mm_s[0] / 1000.0, self._out_mm_s[1] / 1000.0)
+
+    def status(self) -> Cb405Status:
+        """The STATUS bits now."""
+        s = Cb405Status(0)
+        if self._motors_enabled():
+            s |= Cb405Status.MOTORS_ENABLED
+        if self._mode == Mode.MANUAL:
+            s |= Cb405Status.MANUAL_ACTIVE
+        if self._deflected():
+            s |= Cb405Status.JOYSTICK_DEFLECTED
+        if self._tripped:
+            s |= Cb405Status.WATCHDOG_TRIPPED
+        if self._fault:
+            s |= Cb405Status.MOTOR_FAULT
+        if self._estop:
+            s |= Cb405Status.ESTOP
+        if self.plant.battery_mv() < self.battery_low_mv:
+            s |= Cb405Status.BATTERY_LOW
+        return s
+
+    # ------------------------------------------------------------------ time
+    def advance(self, t: float) -> None:
+        """Run the board to `t`: sample the plant (at the board's current time), ramp, trip the watchdog
+        at its exact deadline. A `t` earlier than the board's time is ignored."""
+        t = float(t)
+        self._sample()
+        while self._t < t:
+            t_next = t
+            deadline = self._watchdog_deadline()
+            if deadline is not None:
+                t_next = min(t_next, deadline)
+            self._ramp(t_next - self._t)
+            self._t = t_next
+            if deadline is not None and self._t >= deadline:
+                self._tripped = True
+
+    def next_event_time(self) -> float:
+        """The next instant the board changes by itself (watchdog deadline, a wheel reaching its target);
+        math.inf when it is at rest."""
+        events = []
+        deadline = self._watchdog_deadline()
+        if deadline is not None:
+            events.append(deadline)
+        accel = self._holding["ACCEL_LIMIT"]
+        for out, target in zip(self._out_mm_s, self._target_now()):
+            if out != target:
+                events.append(self._t + abs(target - out) / accel)
+        later = [e for e in events if e > self._t]
+        return min(later) if later else math.inf
+
+    def _watchdog_deadline(self) -> float | None:
+        if self._mode == Mode.AUTO and not self._tripped:
+            return self._last_feed_t + self._holding["WATCHDOG_MS"] / 1000.0
+        return None
+
+    def _sample(self) -> None:
+        """Read the plant and apply what it forces: ESTOP, motor fault, joystick override."""
+        self._estop = bool(self.plant.estop_pressed())
+        self._fault = bool(self.plant.motor_fault())
+        x, y = self.plant.joystick()
+        self._joy = (_per_mille(x), _per_mille(y))
+        if self._estop or self._fault:
+            self._out_mm_s = [0.0, 0.0]
+        if self._estop:
+            self._set_mode(Mode.STOP)
+        elif self._deflected() and self._mode != Mode.MANUAL:
+            self._set_mode(Mode.MANUAL)
+
+    def _ramp(self, dt: float) -> None:
+        if self._estop or self._fault:
+            self._out_mm_s = [0.0, 0.0]
+            return
+        step = self._holding["ACCEL_LIMIT"] * dt
+        for i, target in enumerate(self._target_now()):
+            diff = target - self._out_mm_s[i]
+            if abs(diff) <= step + _SNAP_MM_S:
+                self._out_mm_s[i] = target
+            else:
+                self._out_mm_s[i] += math.copysign(step, diff)
+
+    def _target_now(self) -> tuple[float, float]:
+        if self._estop or self._fault or self._mode == Mode.STOP:
+            return (0.0, 0.0)
+        if self._mode == Mode.AUTO:
+            return (0.0, 0.0) if self._tripped else self._target_mm_s
+        return self._manual_target()
+
+    def _manual_target(self) -> tuple[float, float]:
+        deadband = self._holding["JOY_DEADBAND"]
+        jx, jy = (v if abs(v) > deadband else 0 for v in self._joy)
+        forward = jy / 1000.0 * self.manual_max_mm_s
+        turn = jx / 1000.0 * self.manual_turn_mm_s
+        left, right = forward + turn, forward - turn
+        biggest = max(abs(left), abs(right))
+        if biggest > self.manual_max_mm_s:
+            left, right = left * self.manual_max_mm_s / biggest, right * self.manual_max_mm_s / biggest
+        return (left, right)
+
+    def _deflected(self) -> bool:
+        return max(abs(self._joy[0]), abs(self._joy[1])) > self._holding["JOY_DEADBAND"]
+
+    def _motors_enabled(self) -> bool:
+        if self._estop or self._fault:
+            return False
+        return self._mode != Mode.STOP or self._out_mm_s != [0.0, 0.0]
+
+    def _set_mode(self, mode: Mode) -> None:
+        self._mode = mode
+        self._holding["MODE"] = mode
+
+    # ------------------------------------------------------------------ registers
+    def input_words(self, t: float) -> Mapping[int, int]:
+        """Input registers 0..13 now."""
+        left, right = self.plant.encoder_counts()
+        inputs = Cb405Inputs(
+            board_id=CB405_BOARD_ID,
+            fw_version=FW_VERSION,
+            status=self.status(),
+            tick_ms=int(math.floor((self._t - self._t_reset) * 1000.0 + 1e-6)),
+            enc_left=left - self._enc_offset[0],
+            enc_right=right - self._enc_offset[1],
+            joy_x=self._joy[0],
+            joy_y=self._joy[1],
+            battery_mv=min(max(int(self.plant.battery_mv()), 0), 0xFFFF),
+            cmd_seq_applied=self._cmd_seq_applied,
+            mode_active=self._mode,
+        )
+        return dict(enumerate(encode_cb405_inputs(inputs)))
+
+    def holding_words(self) -> Mapping[int, int]:
+        """Holding registers 0x100..0x106."""
+        return {reg.address: reg.to_words(self._holding[reg.name])[0] for reg in CB405_HOLDING}
+
+    def write_holding(self, values: dict[str, int], t: float) -> None:
+        """Apply a validated write: MODE rules first (refusing writes nothing), then the values, the mode,
+        and, when CMD_SEQ is among them, the command (both setpoints together)."""
+        if "MODE" in values:
+            self._check_mode_write(Mode(values["MODE"]))
+        for name, value in values.items():
+            if name != "MODE":
+                self._holding[name] = value
+        if "MODE" in values:
+            self._enter_mode(Mode(values["MODE"]), t)
+        if "CMD_SEQ" in values:
+            self._command(t)
+
+    def _check_mode_write(self, mode: Mode) -> None:
+        if self._estop and mode != Mode.STOP:
+            raise RegisterError("cb405: ESTOP is pressed; only MODE = 0 is accepted", ExceptionCode.ILLEGAL_DATA_VALUE)
+        if self._mode == Mode.MANUAL and mode != Mode.MANUAL and self._deflected():
+            raise RegisterError("cb405: the joystick is deflected; MANUAL cannot be left", ExceptionCode.ILLEGAL_DATA_VALUE)
+        if self._fault and mode != Mode.STOP:
+            raise RegisterError("cb405: motor fault; cannot drive", ExceptionCode.SERVER_DEVICE_FAILURE)
+
+    def _enter_mode(self, mode: Mode, t: float) -> None:
+        if mode == Mode.AUTO:
+            if self._mode != Mode.AUTO or self._tripped:
+                self._target_mm_s = (0.0, 0.0)
+            self._last_feed_t = t
+        self._tripped = False
+        self._set_mode(mode)
+
+    def _command(self, t: float) -> None:
+        seq = self._holding["CMD_SEQ"]
+        self._cmd_seq_applied = seq
+        self._last_feed_t = t
+        if self._mode == Mode.AUTO and not self._tripped:
+            left, right = self._holding["CMD_LEFT"], self._holding["CMD_RIGHT"]
+            self._target_mm_s = (float(left), float(right))
+            self.applied_commands.append(AppliedCommand(t, seq, left, right, self._mode))
+            self.commands_applied += 1
+
+
+def _per_mille(deflection: float) -> int:
+    if not math.isfinite(deflection):
+        return 0
+    return int(round(min(max(deflection, -1.0), 1.0) * 1000.0))

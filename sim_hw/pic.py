@@ -1,0 +1,193 @@
+"""The PIC16F877 sonar board's firmware, emulated: fires the enabled rangers one at a time, keeps the
+latest range and its age, counts sweeps. A time-driven state machine: time is passed in, the world is
+read through a PicPlant at the instant each ranging completes.
+
+Choices the spec leaves to the firmware:
+- A sweep fires the enabled channels in increasing order, back to back, each taking ranging_time_s;
+  SWEEP_SEQ +1 when the last one of the sweep completes. Writing ENABLE_MASK restarts the sweep at once.
+- RANGE_i: mm (rounded, at least 1), 0 = no echo within MAX_RANGE_MM, 0xFFFF = not fitted, disabled or
+  faulted (plant.sensor_ok false at the ranging). AGE_i counts from the end of the last ranging of i,
+  saturating at 65535; it reads 65535 for a channel never ranged or disabled.
+- ENABLE_MASK may only enable fitted channels (else 0x03). STATUS.RANGING is set while any channel is
+  enabled; STATUS.BUS_FAULT follows the plant's optional `bus_fault()`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+from firmware_protocol.errors import RegisterError
+from firmware_protocol.frames import ExceptionCode
+from firmware_protocol.registers import (
+    AGE_MAX_MS,
+    FW_VERSION,
+    PIC_BOARD_ID,
+    PIC_CHANNELS,
+    PIC_HOLDING,
+    PIC_INPUTS,
+    RANGE_MISSING,
+    PicInputs,
+    PicStatus,
+    encode_pic_inputs,
+    range_mm,
+)
+from sim_hw.plant import PicPlant
+from sim_hw.slave import RegisterBoard
+
+SRF08_RANGING_S = 0.065
+
+
+class PicFirmware(RegisterBoard):
+    """The sonar board with `sensor_count` channels fitted (1..8)."""
+
+    inputs_map = PIC_INPUTS
+    holding_map = PIC_HOLDING
+
+    def __init__(self, plant: PicPlant, sensor_count: int, ranging_time_s: float = SRF08_RANGING_S, *, t0: float = 0.0) -> None:
+        if not (isinstance(sensor_count, int) and 1 <= sensor_count <= PIC_CHANNELS):
+            raise ValueError(f"pic: sensor_count must be 1..{PIC_CHANNELS}, got {sensor_count!r}")
+        if not (math.isfinite(ranging_time_s) and ranging_time_s > 0):
+            raise ValueError(f"pic: ranging_time_s must be > 0, got {ranging_time_s!r}")
+        self.plant = plant
+        self.sensor_count = sensor_count
+        self.ranging_time_s = float(ranging_time_s)
+        self.fitted_mask = (1 << sensor_count) - 1
+        self.rangings = 0  # rangings completed since construction (all resets)
+        self.resets = 0
+        self.reset(t0)
+        self.resets = 0
+
+    def reset(self, t: float) -> None:
+        """Power cycle at `t`: registers to reset values, all fitted channels enabled, a new sweep."""
+        self.resets += 1
+        self._t = float(t)
+        self._t_reset = float(t)
+        self._holding: dict[str, int] = PIC_HOLDING.reset_values()
+        self._holding["ENABLE_MASK"] = self.fitted_mask
+        self._ranges = [RANGE_MISSING] * PIC_CHANNELS
+        self._measured_at: list[float | None] = [None] * PIC_CHANNELS
+        self._sweep_seq = 0
+        self._start_sweep(self._t)
+
+    @property
+    def time(self) -> float:
+        """The board's time: the last `t` it was advanced to."""
+        return self._t
+
+    @property
+    def sweep_seq(self) -> int:
+        """SWEEP_SEQ now."""
+        return self._sweep_seq
+
+    @property
+    def channel(self) -> int | None:
+        """The channel ranging now, or None when every channel is disabled."""
+        return self._channel
+
+    def holding(self, name: str) -> int:
+        """A holding register's value by name."""
+        PIC_HOLDING.by_name(name)
+        return self._holding[name]
+
+    # ------------------------------------------------------------------ time
+    def _enabled(self) -> list[int]:
+        mask = self._holding["ENABLE_MASK"] & self.fitted_mask
+        return [i for i in range(PIC_CHANNELS) if mask >> i & 1]
+
+    def _start_sweep(self, t: float) -> None:
+        self._sweep = self._enabled()
+        self._index = 0
+        self._start_ranging(t)
+
+    def _start_ranging(self, t: float) -> None:
+        if self._sweep:
+            self._channel: int | None = self._sweep[self._index]
+            self._ranging_end = t + self.ranging_time_s
+        else:
+            self._channel = None
+            self._ranging_end = math.inf
+
+    def advance(self, t: float) -> None:
+        """Run the board to `t`, completing every ranging due by then (each reads the plant as it is
+        now: the emulator stops the world at next_event_time() first)."""
+        t = float(t)
+        while self._ranging_end <= t:
+            end = self._ranging_end
+            self._complete(end)
+            self._index += 1
+            if self._index >= len(self._sweep):
+                self._sweep_seq = (self._sweep_seq + 1) & 0xFFFF
+                self._sweep = self._enabled()
+                self._index = 0
+            self._start_ranging(end)
+        self._t = max(self._t, t)
+
+    def next_event_time(self) -> float:
+        """When the current ranging completes; math.inf when nothing is enabled."""
+        return self._ranging_end
+
+    def _complete(self, t: float) -> None:
+        channel = self._channel
+        assert channel is not None
+        self.rangings += 1
+        if self.plant.sensor_ok(channel):
+            echo = self.plant.sonar_range(channel, self._holding["MAX_RANGE_MM"] / 1000.0)
+            self._ranges[channel] = range_mm(echo, self._holding["MAX_RANGE_MM"])
+        else:
+            self._ranges[channel] = RANGE_MISSING
+        self._measured_at[channel] = t
+
+    # ------------------------------------------------------------------ registers
+    def status(self) -> PicStatus:
+        """The STATUS bits now."""
+        s = PicStatus(0)
+        if self._channel is not None:
+            s |= PicStatus.RANGING
+        bus_fault = getattr(self.plant, "bus_fault", None)
+        if bus_fault is not None and bus_fault():
+            s |= PicStatus.BUS_FAULT
+        return s
+
+    def _age_ms(self, channel: int) -> int:
+        at = self._measured_at[channel]
+        if at is None:
+            return AGE_MAX_MS
+        return min(AGE_MAX_MS, int(math.floor((self._t - at) * 1000.0 + 1e-6)))
+
+    def input_words(self, t: float) -> Mapping[int, int]:
+        """Input registers 0..31 now."""
+        enabled = self._holding["ENABLE_MASK"] & self.fitted_mask
+        ranges = tuple(self._ranges[i] if enabled >> i & 1 else RANGE_MISSING for i in range(PIC_CHANNELS))
+        ages = tuple(self._age_ms(i) if enabled >> i & 1 else AGE_MAX_MS for i in range(PIC_CHANNELS))
+        inputs = PicInputs(
+            board_id=PIC_BOARD_ID,
+            fw_version=FW_VERSION,
+            status=self.status(),
+            sensor_count=self.sensor_count,
+            sweep_seq=self._sweep_seq,
+            tick_ms=int(math.floor((self._t - self._t_reset) * 1000.0 + 1e-6)),
+            ranges_mm=ranges,
+            ages_ms=ages,
+        )
+        return dict(enumerate(encode_pic_inputs(inputs)))
+
+    def holding_words(self) -> Mapping[int, int]:
+        """Holding registers 0x100..0x102."""
+        return {reg.address: self._holding[reg.name] for reg in PIC_HOLDING}
+
+    def write_holding(self, values: dict[str, int], t: float) -> None:
+        """Apply a validated write; ENABLE_MASK may only name fitted channels and restarts the sweep."""
+        mask = values.get("ENABLE_MASK")
+        if mask is not None and mask & ~self.fitted_mask:
+            raise RegisterError(
+                f"pic: ENABLE_MASK 0x{mask:02X} enables channels not fitted (fitted 0x{self.fitted_mask:02X})",
+                ExceptionCode.ILLEGAL_DATA_VALUE,
+            )
+        self._holding.update(values)
+        if mask is not None:
+            for i in range(PIC_CHANNELS):
+                if not mask >> i & 1:
+                    self._ranges[i] = RANGE_MISSING
+                    self._measured_at[i] = None
+            self._start_sweep(t)
