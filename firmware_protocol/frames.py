@@ -433,6 +433,10 @@ class _StreamDecoder:
 
     def receive_data(self, data: Buffer) -> None:
         """Feed bytes from the line, in any chunks."""
+        if len(data) <= MAX_FRAME:
+            self._buffer += data
+            self._scan()
+            return
         view = memoryview(data).cast("B")
         for i in range(0, len(view), MAX_FRAME):
             self._buffer += view[i : i + MAX_FRAME]
