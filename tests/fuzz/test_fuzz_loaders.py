@@ -1,0 +1,218 @@
+"""Fuzz the file loaders (daemon config, maps, scenarios, chair) with mutated copies of the shipped files.
+
+Each loader may raise only its documented error: wheelchaird's loaders `ConfigError`
+(wheelchaird/errors.py), sim_hw's `ScenarioError` (sim_hw/mapfile.py). Anything else
+(KeyError, TypeError, UnicodeDecodeError, OSError...) is a bug; the known ones are
+pinned below as strict xfails with a deterministic input, so they stay visible and the
+marker has to go when they are fixed.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from sim_hw import mapfile as sim_mapfile
+from sim_hw import scenario as sim_scenario
+from tests.fuzz.budget import fuzz_settings
+from tests.fuzz.mutate import mutated_text
+from tests.fuzz.tomlgen import dumps, mutated_documents
+from wheelchaird import chairconfig, mapfile
+from wheelchaird.config import DaemonConfig, config_from_dict, load_config
+from wheelchaird.errors import ConfigError
+
+ROOT = Path(__file__).resolve().parents[2]
+CONFIG_TEXT = (ROOT / "config" / "wheelchaird.toml").read_text()
+CONFIG_DOC = tomllib.loads(CONFIG_TEXT)
+MAPS = sorted((ROOT / "config" / "maps").glob("*.toml"))
+SCENARIOS = sorted((ROOT / "config" / "scenarios").glob("*.toml"))
+CHAIR_TEXT = (ROOT / "config" / "chair.toml").read_text()
+
+FUZZ = fuzz_settings(60)
+
+
+def _write(path: Path, data: str | bytes) -> Path:
+    if isinstance(data, str):
+        path.write_text(data, encoding="utf-8", errors="surrogatepass")
+    else:
+        path.write_bytes(data)
+    return path
+
+
+# --------------------------------------------------------------------------- wheelchaird config
+
+
+@FUZZ
+@given(text=mutated_text(CONFIG_TEXT))
+def test_mutated_config_text_raises_only_config_error(config_copy: Path, text: str) -> None:
+    path = _write(config_copy / "fuzzed.toml", text)
+    try:
+        config = load_config(path)
+    except ConfigError as err:
+        assert str(path) in str(err)  # the message names the file
+    else:
+        assert isinstance(config, DaemonConfig)
+        assert config.boards.cb405.watchdog_ms >= 1.5 * config.cycle.period_s * 1000.0
+
+
+def _non_string_path(doc: dict) -> bool:  # type: ignore[type-arg]
+    """The known bug pinned by test_config_with_non_string_map_raises_config_error: a path field
+    (map, chair, fuzzy.avoid, fuzzy.seek) holding a bool, number, list or table."""
+    fuzzy = doc.get("fuzzy")
+    values = [doc.get("map"), doc.get("chair")]
+    if isinstance(fuzzy, dict):
+        values += [fuzzy.get("avoid"), fuzzy.get("seek")]
+    return any(v is not None and not isinstance(v, str) for v in values)
+
+
+@FUZZ
+@given(doc=mutated_documents(CONFIG_DOC))
+def test_mutated_config_values_raise_only_config_error(config_copy: Path, doc: dict) -> None:  # type: ignore[type-arg]
+    path = _write(config_copy / "fuzzed.toml", dumps(doc))
+    for load in (lambda: config_from_dict(doc, path), lambda: load_config(path)):
+        try:
+            load()
+        except ConfigError as err:
+            assert str(path) in str(err)
+        except TypeError:
+            # Only the one known, separately pinned bug may show here; anything else fails.
+            if not _non_string_path(doc):
+                raise
+
+
+@pytest.mark.xfail(strict=True, raises=TypeError,
+                   reason="BUG wheelchaird/config.py _relative: a path field that is not a string "
+                   "(map = false, chair = 3, fuzzy.avoid = []) raises TypeError from Path() inside a "
+                   "mode='before' validator; pydantic only converts ValueError/AssertionError")
+def test_config_with_non_string_map_raises_config_error(config_copy: Path) -> None:
+    path = _write(config_copy / "fuzzed.toml", CONFIG_TEXT.replace('"maps/bedroom.toml"', "false"))
+    with pytest.raises(ConfigError):
+        load_config(path)
+
+
+@pytest.mark.xfail(strict=True, raises=UnicodeDecodeError,
+                   reason="BUG wheelchaird/chairconfig.py read_toml: invalid UTF-8 leaks UnicodeDecodeError "
+                   "(tomllib.load decodes before parsing; only TOMLDecodeError is caught)")
+def test_config_with_invalid_utf8_raises_config_error(config_copy: Path) -> None:
+    path = _write(config_copy / "fuzzed.toml", CONFIG_TEXT.encode().replace(b"bedroom", b"bed\xffroom"))
+    with pytest.raises(ConfigError):
+        load_config(path)
+
+
+@pytest.mark.xfail(strict=True, raises=OSError,
+                   reason="BUG wheelchaird/config.py _check_files: Path.is_file() raises OSError(ENAMETOOLONG) "
+                   "for a path component over 255 bytes instead of 'file not found'")
+def test_config_with_overlong_map_path_raises_config_error(config_copy: Path) -> None:
+    path = _write(config_copy / "fuzzed.toml", CONFIG_TEXT.replace('"maps/bedroom.toml"', '"' + "m" * 300 + '"'))
+    with pytest.raises(ConfigError):
+        load_config(path)
+
+
+@pytest.mark.xfail(strict=True, raises=RecursionError,
+                   reason="BUG wheelchaird/chairconfig.py read_toml (and sim_hw/mapfile.py read_toml): deeply "
+                   "nested arrays make tomllib recurse past the limit; RecursionError is not turned into ConfigError")
+def test_config_with_deeply_nested_array_raises_config_error(config_copy: Path) -> None:
+    path = _write(config_copy / "fuzzed.toml", CONFIG_TEXT + "\nzz = " + "[" * 5000 + "]" * 5000 + "\n")
+    with pytest.raises(ConfigError):
+        load_config(path)
+
+
+# --------------------------------------------------------------------------- maps (both readers)
+
+
+@FUZZ
+@given(source=st.sampled_from(MAPS), data=st.data())
+def test_mutated_map_raises_only_each_loaders_error(config_copy: Path, source: Path, data: st.DataObject) -> None:
+    text = data.draw(mutated_text(source.read_text()))
+    path = _write(config_copy / "maps" / "fuzzed.toml", text)
+    try:
+        daemon_map = mapfile.load_map(path)
+    except ConfigError as err:
+        assert str(path) in str(err)
+    else:
+        daemon_map.segments()  # what the daemon does with it next must work too
+        daemon_map.bounds()
+    try:
+        sim_mapfile.load_map(path)
+    except sim_mapfile.ScenarioError as err:
+        assert err.path == str(path)
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")  # 1e308 coordinates overflow numpy in contains_free
+@FUZZ
+@given(source=st.sampled_from(MAPS), data=st.data())
+def test_mutated_map_values_raise_only_each_loaders_error(config_copy: Path, source: Path, data: st.DataObject) -> None:
+    doc = data.draw(mutated_documents(tomllib.loads(source.read_text())))
+    path = _write(config_copy / "maps" / "fuzzed.toml", dumps(doc))
+    try:
+        daemon_map = mapfile.load_map(path)
+    except ConfigError:
+        pass
+    else:
+        daemon_map.contains_free(0.0, 0.0, 0.3)
+    try:
+        sim_mapfile.load_map(path)
+    except sim_mapfile.ScenarioError:
+        pass
+
+
+# --------------------------------------------------------------------------- scenarios and the chair
+
+SIM_CHAIR = sim_scenario.load_chair(ROOT / "config" / "chair.toml")
+
+
+@FUZZ
+@given(source=st.sampled_from(SCENARIOS), data=st.data())
+def test_mutated_scenario_raises_only_scenario_error(config_copy: Path, source: Path, data: st.DataObject) -> None:
+    text = data.draw(mutated_text(source.read_text()))
+    path = _write(config_copy / "scenarios" / "fuzzed.toml", text)
+    try:
+        scenario = sim_scenario.load_scenario(path, SIM_CHAIR)
+    except sim_scenario.ScenarioError as err:
+        assert err.path == str(path)
+    else:
+        # Accepted: the events are in time order and name sensors that exist.
+        times = [e.at for e in scenario.spec.events]
+        assert times == sorted(times)
+
+
+@FUZZ
+@given(source=st.sampled_from(SCENARIOS), data=st.data())
+def test_mutated_scenario_values_raise_only_scenario_error(config_copy: Path, source: Path, data: st.DataObject) -> None:
+    doc = data.draw(mutated_documents(tomllib.loads(source.read_text()), max_edits=4))
+    path = _write(config_copy / "scenarios" / "fuzzed.toml", dumps(doc))
+    try:
+        scenario = sim_scenario.load_scenario(path, SIM_CHAIR)
+    except sim_scenario.ScenarioError:
+        return
+    for event in scenario.spec.events:
+        sensor = getattr(event, "sensor", None)
+        assert sensor is None or 0 <= sensor < len(SIM_CHAIR.sensors)
+
+
+@pytest.mark.xfail(strict=True, raises=UnicodeDecodeError,
+                   reason="BUG sim_hw/mapfile.py read_toml: invalid UTF-8 leaks UnicodeDecodeError "
+                   "(only TOMLDecodeError and OSError are caught)")
+def test_scenario_with_invalid_utf8_raises_scenario_error(config_copy: Path) -> None:
+    text = SCENARIOS[0].read_bytes().replace(b"name", b"n\xc3\x28me", 1)
+    path = _write(config_copy / "scenarios" / "fuzzed.toml", text)
+    with pytest.raises(sim_scenario.ScenarioError):
+        sim_scenario.load_scenario(path, SIM_CHAIR)
+
+
+@FUZZ
+@given(text=mutated_text(CHAIR_TEXT))
+def test_mutated_chair_raises_only_each_loaders_error(config_copy: Path, text: str) -> None:
+    path = _write(config_copy / "fuzzed-chair.toml", text)
+    try:
+        chairconfig.load_chair(path)
+    except ConfigError:
+        pass
+    try:
+        sim_scenario.load_chair(path)
+    except sim_scenario.ScenarioError:
+        pass
