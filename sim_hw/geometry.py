@@ -41,18 +41,20 @@ class Surfaces:
     circle_names: tuple[str, ...]
     edge_points: np.ndarray  # (K, 2) corners and free ends
     edge_names: tuple[str, ...]
-    # Derived by build_surfaces, contiguous columns for the cone query:
+    # Derived by build_surfaces for the cone query: the "reflectors", i.e. the
+    # segments followed by the edge points as zero-length segments, in
+    # contiguous columns.
     x1: np.ndarray
     y1: np.ndarray
     x2: np.ndarray
     y2: np.ndarray
     dx: np.ndarray
     dy: np.ndarray
-    neg_inv_length2: np.ndarray  # -1 / |p2 - p1|^2
-    nx: np.ndarray  # unit normal
+    neg_inv_length2: np.ndarray  # -1 / |p2 - p1|^2 (-inf for an edge point)
+    nx: np.ndarray  # unit normal (0 for an edge point)
     ny: np.ndarray
-    px: np.ndarray  # edge points
-    py: np.ndarray
+    diffuse: np.ndarray  # True for edge points: heard at any incidence
+    reflector_names: tuple[str, ...]
 
     @property
     def count(self) -> int:
@@ -86,7 +88,9 @@ def build_surfaces(
     length = np.hypot(deltas[:, 0], deltas[:, 1])
     if np.any(length < _SAME_POINT_M):
         raise ValueError("a segment has zero length")
+    k = len(edges)
     column = np.ascontiguousarray
+    zeros = np.zeros(k)
     return Surfaces(
         seg,
         names,
@@ -94,17 +98,17 @@ def build_surfaces(
         circ_names,
         edges,
         tuple(point_names),
-        column(seg[:, 0]),
-        column(seg[:, 1]),
-        column(seg[:, 2]),
-        column(seg[:, 3]),
-        column(deltas[:, 0]),
-        column(deltas[:, 1]),
-        -1.0 / (length * length),
-        -deltas[:, 1] / length,
-        deltas[:, 0] / length,
-        column(edges[:, 0]),
-        column(edges[:, 1]),
+        column(np.concatenate([seg[:, 0], edges[:, 0]])),
+        column(np.concatenate([seg[:, 1], edges[:, 1]])),
+        column(np.concatenate([seg[:, 2], edges[:, 0]])),
+        column(np.concatenate([seg[:, 3], edges[:, 1]])),
+        np.concatenate([deltas[:, 0], zeros]),
+        np.concatenate([deltas[:, 1], zeros]),
+        np.concatenate([-1.0 / (length * length), np.full(k, -np.inf)]),
+        np.concatenate([-deltas[:, 1] / length, zeros]),
+        np.concatenate([deltas[:, 0] / length, zeros]),
+        np.concatenate([np.zeros(len(seg), dtype=bool), np.ones(k, dtype=bool)]),
+        names + tuple(point_names),
     )
 
 
@@ -170,7 +174,7 @@ def cone_echo(
     # to a boundary ray) give inf/nan, which fmax/fmin ignore or which make
     # the in-cone interval empty, as they should.
     with np.errstate(divide="ignore", invalid="ignore"):
-        if len(surfaces.segments):
+        if len(surfaces.x1):
             ex1 = surfaces.x1 - apex_x
             ey1 = surfaces.y1 - apex_y
             ex2 = surfaces.x2 - apex_x
@@ -181,13 +185,15 @@ def cone_echo(
             r2 = ex2 * ra + ey2 * rb
             # p(t) = p1 + t (p2 - p1) is inside the cone for t in [lo, hi]
             # (empty when both ends are outside the same boundary: then the
-            # crossing lies outside [0, 1] and lo > hi).
+            # crossing lies outside [0, 1] and lo > hi; an edge point outside
+            # gets a crossing of -inf, hence hi = -inf).
             tl = l1 / (l1 - l2)
             tr = r1 / (r1 - r2)
             lo = np.fmax(np.fmax((l1 < 0.0) * tl, (r1 < 0.0) * tr), 0.0)
             hi = np.fmin(np.fmin(1.0 - (l2 < 0.0) * (1.0 - tl), 1.0 - (r2 < 0.0) * (1.0 - tr)), 1.0)
             dx, dy = surfaces.dx, surfaces.dy
-            # The nearest point of the in-cone part: the foot of the perpendicular, clamped.
+            # The nearest point of the in-cone part: the foot of the perpendicular,
+            # clamped (an edge point's foot is nan, which clamps to lo = 0).
             t = np.fmin(np.fmax((ex1 * dx + ey1 * dy) * surfaces.neg_inv_length2, lo), hi)
             qx = ex1 + t * dx
             qy = ey1 + t * dy
@@ -196,13 +202,17 @@ def cone_echo(
             # perpendicular distance. cos(incidence) = |perp| / |q|.
             perp = ex1 * surfaces.nx + ey1 * surfaces.ny
             perp2 = perp * perp
-            heard = (lo <= hi) & (dist2 <= range2) & (perp2 >= (cos2_spec * (1.0 - 1e-12)) * dist2)
+            specular = perp2 >= (cos2_spec * (1.0 - 1e-12)) * dist2
+            if edge_echoes:
+                specular |= surfaces.diffuse
+            heard = (lo <= hi) & (dist2 <= range2) & specular
             d = np.where(heard, dist2, np.inf)
             i = int(d.argmin())
             if d[i] < math.inf:
                 best = math.sqrt(float(d[i]))
-                best_name = surfaces.segment_names[i]
-                best_inc = math.acos(min(1.0, math.sqrt(float(perp2[i] / d[i])))) if d[i] > 0 else 0.0
+                best_name = surfaces.reflector_names[i]
+                if d[i] > 0 and not surfaces.diffuse[i]:
+                    best_inc = math.acos(min(1.0, math.sqrt(float(perp2[i] / d[i]))))
         circ = surfaces.circles
         if len(circ):
             vx = circ[:, 0] - apex_x
@@ -237,18 +247,6 @@ def cone_echo(
                     best = float(d[i])
                     best_name = surfaces.circle_names[i]
                     best_inc = math.acos(float(cos_inc[i]))
-
-        if edge_echoes and len(surfaces.edge_points):
-            ex = surfaces.px - apex_x
-            ey = surfaces.py - apex_y
-            dist2 = ex * ex + ey * ey
-            heard = (ex * la + ey * lb >= 0.0) & (ex * ra + ey * rb >= 0.0) & (dist2 <= range2)
-            d = np.where(heard, dist2, np.inf)
-            i = int(d.argmin())
-            if d[i] < best * best:
-                best = math.sqrt(float(d[i]))
-                best_name = surfaces.edge_names[i]
-                best_inc = 0.0
 
     if best == math.inf:
         return None

@@ -103,6 +103,11 @@ class World:
         """The chair's true pose."""
         return self.chair.pose
 
+    def place(self, pose: Pose | tuple[float, float, float]) -> None:
+        """Put the chair at `pose` (tests, benchmarks); the encoders keep their counts; collision re-checked."""
+        self.chair.place(Pose(*pose))
+        self._check_collision()
+
     def step(self, dt: float, wheels: tuple[float, float]) -> None:
         """Advance `dt` s with the wheels at (left, right) m/s as the CB405 drives them (configured terms).
 

@@ -45,7 +45,7 @@ def test_every_shipped_scenario_loads_and_is_drivable(path: Path, chair: ChairSp
     scenario = load_scenario(path, chair)
     world = World.from_scenario(scenario, chair)  # raises if the chair starts touching something
     spec = scenario.spec
-    assert world.min_clearance() > 0.3, "room to turn on the spot at the start"
+    assert world.min_clearance() > 0.5, "room to turn on the spot at the start"
     # The goal is free space: the chair fits there facing the goal from the start.
     heading = math.atan2(spec.goal.y - spec.start.y, spec.goal.x - spec.start.x)
     fp = world.footprint
