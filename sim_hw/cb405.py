@@ -8,7 +8,8 @@ Choices the spec leaves to the firmware (documented here, tested in tests/sim_hw
 - AUTO applies setpoints only from a command received in AUTO with the watchdog armed. Entering AUTO
   (MODE = 1 from another mode, or re-arming after a trip) starts from setpoints 0 and restarts the
   watchdog: setpoints stored in STOP, MANUAL or while tripped are never replayed.
-- Any accepted MODE write ends the watchdog latch (1 re-arms it); nothing else clears it.
+- Any accepted MODE write ends the watchdog latch (1 re-arms it); nothing else clears it. Only commands
+  feed the watchdog: writing MODE = 1 again while armed in AUTO does not.
 - The joystick is deflected when |JOY_X| or |JOY_Y| exceeds JOY_DEADBAND (per mille). MANUAL mapping:
   each axis inside the deadband counts as 0; forward = y * manual_max_mm_s, turn = x * manual_turn_mm_s,
   left = forward + turn, right = forward - turn (x > 0 turns right), both scaled down together so
@@ -283,9 +284,10 @@ class Cb405Firmware(RegisterBoard):
             raise RegisterError("cb405: motor fault; cannot drive", ExceptionCode.SERVER_DEVICE_FAILURE)
 
     def _enter_mode(self, mode: Mode, t: float) -> None:
-        if mode == Mode.AUTO:
-            if self._mode != Mode.AUTO or self._tripped:
-                self._target_mm_s = (0.0, 0.0)
+        # Entering AUTO (or re-arming) starts the watchdog from setpoints 0. Writing AUTO while already
+        # armed in AUTO changes nothing: only commands feed the watchdog.
+        if mode == Mode.AUTO and (self._mode != Mode.AUTO or self._tripped):
+            self._target_mm_s = (0.0, 0.0)
             self._last_feed_t = t
         self._tripped = False
         self._set_mode(mode)

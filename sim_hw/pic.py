@@ -4,7 +4,7 @@ read through a PicPlant at the instant each ranging completes.
 
 Choices the spec leaves to the firmware:
 - A sweep fires the enabled channels in increasing order, back to back, each taking ranging_time_s;
-  SWEEP_SEQ +1 when the last one of the sweep completes. Writing ENABLE_MASK restarts the sweep at once.
+  SWEEP_SEQ +1 when the last one of the sweep completes. Writing a different ENABLE_MASK restarts the sweep at once.
 - RANGE_i: mm (rounded, at least 1), 0 = no echo within MAX_RANGE_MM, 0xFFFF = not fitted, disabled or
   faulted (plant.sensor_ok false at the ranging). AGE_i counts from the end of the last ranging of i,
   saturating at 65535; it reads 65535 for a channel never ranged or disabled.
@@ -184,8 +184,9 @@ class PicFirmware(RegisterBoard):
                 f"pic: ENABLE_MASK 0x{mask:02X} enables channels not fitted (fitted 0x{self.fitted_mask:02X})",
                 ExceptionCode.ILLEGAL_DATA_VALUE,
             )
+        changed = mask is not None and mask != self._holding["ENABLE_MASK"]
         self._holding.update(values)
-        if mask is not None:
+        if changed:
             for i in range(PIC_CHANNELS):
                 if not mask >> i & 1:
                     self._ranges[i] = RANGE_MISSING

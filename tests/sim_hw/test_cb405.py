@@ -198,6 +198,15 @@ def test_commands_within_the_watchdog_keep_it_fed(bench: Bench) -> None:
     assert Cb405Status.WATCHDOG_TRIPPED in bench.inputs(39 * 0.25 + 0.3).status
 
 
+def test_rewriting_auto_does_not_feed_the_watchdog(bench: Bench) -> None:
+    bench.mode(Mode.AUTO, 0.0)
+    bench.command(0.2, 0.2, 1, 0.0)
+    for i in range(1, 8):
+        assert bench.mode(Mode.AUTO, i * 0.2) == WriteSingleResponse(1, 0x103, 1)
+    assert Cb405Status.WATCHDOG_TRIPPED in bench.inputs(1.5).status
+    assert bench.wheels_at(2.3) == (0.0, 0.0)
+
+
 def test_watchdog_range(bench: Bench) -> None:
     assert _refused(bench.transact(WriteSingleRequest(1, 0x104, 99), 0.0), ExceptionCode.ILLEGAL_DATA_VALUE)
     assert _refused(bench.transact(WriteSingleRequest(1, 0x104, 10001), 0.0), ExceptionCode.ILLEGAL_DATA_VALUE)

@@ -155,6 +155,14 @@ def test_disabling_a_sensor_reads_missing_and_skips_it() -> None:
     assert bench.inputs(0.26 + 3 * 0.065).sweep_seq == 2
 
 
+def test_rewriting_the_same_mask_does_not_restart_the_sweep() -> None:
+    bench = Bench()
+    for i in range(1, 10):
+        bench.write("ENABLE_MASK", 0b1111, i * 0.05)
+    assert bench.inputs(0.5).sweep_seq == 1
+    assert [c for c, _ in bench.plant.calls] == [0, 1, 2, 3, 0, 1, 2]
+
+
 def test_nothing_enabled_stops_ranging() -> None:
     bench = Bench()
     bench.write("ENABLE_MASK", 0, 0.1)
