@@ -79,6 +79,8 @@ def read_toml(path: Path) -> dict[str, Any]:
         raise ScenarioError(path, "", f"cannot be read ({err.strerror})") from None
     except tomllib.TOMLDecodeError as err:
         raise ScenarioError(path, "", f"not valid TOML: {err}") from None
+    except RecursionError:
+        raise ScenarioError(path, "", "not valid TOML: nested too deeply") from None
 
 
 M = TypeVar("M", bound=BaseModel)

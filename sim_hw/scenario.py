@@ -330,7 +330,11 @@ def load_scenario(path: Path | str, chair: ChairSpec) -> Scenario:
     path = Path(path)
     spec = validate_file(ScenarioSpec, read_toml(path), path, EVENT_KINDS)
     _check_scenario(spec, chair, path)
-    map_path = (path.parent / spec.map).resolve()
-    if not map_path.is_file():
+    try:
+        map_path = (path.parent / spec.map).resolve()
+        found = map_path.is_file()
+    except (OSError, ValueError) as err:  # a name too long, a NUL byte
+        raise ScenarioError(path, "map", f"not a usable path ({err})") from None
+    if not found:
         raise ScenarioError(path, "map", f"no map file at {map_path}")
     return Scenario(spec, path.resolve(), map_path, load_map(map_path))

@@ -176,6 +176,9 @@ BAD = [
     ("sigma", SCENARIO + "[noise]\nsonar_sigma = -0.1\n", "noise.sonar_sigma", "greater than or equal to 0"),
     ("wheel error", SCENARIO + "[noise]\nwheel_radius_error = { left = 0.9 }\n", "noise.wheel_radius_error.left", "less than 0.5"),
     ("missing map", SCENARIO.replace('"room.toml"', '"nowhere.toml"'), "map", "no map file"),
+    ("map name too long", SCENARIO.replace('"room.toml"', '"' + "m" * 300 + '"'), "map", "not a usable path"),
+    ("map name with NUL", SCENARIO.replace('"room.toml"', '"room\\u0000.toml"'), "map", "not a usable path"),
+    ("nested too deeply", SCENARIO + "zz = " + "[" * 5000 + "]" * 5000 + "\n", "", "nested too deeply"),
 ]
 
 
