@@ -151,7 +151,9 @@ def cone_echo(
     the ray and the surface normal, the smallest incidence of any of its points
     inside the cone — is at most `specular_angle`. Circles likewise (incidence
     0 when the circle's nearest point is inside the cone). Edge points echo at
-    any incidence when `edge_echoes`. Requires half_angle < π/2.
+    any incidence when `edge_echoes`. The nearest such candidate whose path
+    from the apex no other surface crosses is the echo. Requires
+    half_angle < π/2.
     """
     c, s = math.cos(heading), math.sin(heading)
     ch, sh = math.cos(half_angle), math.sin(half_angle)
@@ -161,9 +163,6 @@ def cone_echo(
     slope = sh / ch
     range2 = max_range * max_range
     cos2_spec = math.cos(specular_angle) ** 2
-    best = math.inf
-    best_name = ""
-    best_inc = 0.0
 
     # Inside the cone <=> left of the right ray and right of the left ray; for
     # a point at p - apex = (ex, ey) both tests are linear in (ex, ey):
@@ -205,14 +204,11 @@ def cone_echo(
             specular = perp2 >= (cos2_spec * (1.0 - 1e-12)) * dist2
             if edge_echoes:
                 specular |= surfaces.diffuse
-            heard = (lo <= hi) & (dist2 <= range2) & specular
-            d = np.where(heard, dist2, np.inf)
-            i = int(d.argmin())
-            if d[i] < math.inf:
-                best = math.sqrt(float(d[i]))
-                best_name = surfaces.reflector_names[i]
-                if d[i] > 0 and not surfaces.diffuse[i]:
-                    best_inc = math.acos(min(1.0, math.sqrt(float(perp2[i] / d[i]))))
+            in_cone = lo <= hi
+            heard = in_cone & (dist2 <= range2) & specular
+            seg_d = np.where(heard, dist2, np.inf)
+            # Only a surface in the beam that is not heard can hide another.
+            silent = in_cone & ~heard
         circ = surfaces.circles
         if len(circ):
             vx = circ[:, 0] - apex_x
@@ -240,17 +236,89 @@ def cone_echo(
             dist = np.where(dc <= r, 0.0, dist)
             heard = (inside_axis | edge_ok | (dc <= r)) & (dist <= max_range)
             heard &= cos_inc >= math.cos(specular_angle) - 1e-12
-            if heard.any():
-                d = np.where(heard, dist, np.inf)
-                i = int(d.argmin())
-                if d[i] < best:
-                    best = float(d[i])
-                    best_name = surfaces.circle_names[i]
-                    best_inc = math.acos(float(cos_inc[i]))
+            circ_d = np.where(heard, dist * dist, np.inf)
+            # The echo point, relative to the apex: towards the centre, or along the edge ray.
+            ux = np.where(inside_axis, vx / dc, ex)
+            uy = np.where(inside_axis, vy / dc, ey)
 
-    if best == math.inf:
-        return None
-    return Echo(best, best_name, best_inc)
+        # Nearest candidate first; a candidate whose ray from the sensor is
+        # crossed by another surface (one silent at this angle: a heard one
+        # would have been nearer) is hidden behind it and dropped.
+        while True:
+            i_seg = int(seg_d.argmin()) if len(surfaces.x1) else -1
+            i_circ = int(circ_d.argmin()) if len(circ) else -1
+            d_seg = seg_d[i_seg] if i_seg >= 0 else math.inf
+            d_circ = circ_d[i_circ] if i_circ >= 0 else math.inf
+            if d_seg == math.inf and d_circ == math.inf:
+                return None
+            if d_seg <= d_circ:
+                px, py = float(qx[i_seg]), float(qy[i_seg])
+                blockers = silent & (dist2 < d_seg)
+                if _hidden(surfaces, ex1, ey1, blockers, px, py, i_seg, -1, apex_x, apex_y):
+                    seg_d[i_seg] = math.inf
+                    continue
+                inc = 0.0
+                if d_seg > 0 and not surfaces.diffuse[i_seg]:
+                    inc = math.acos(min(1.0, math.sqrt(float(perp2[i_seg] / d_seg))))
+                return Echo(math.sqrt(float(d_seg)), surfaces.reflector_names[i_seg], inc)
+            length = math.sqrt(float(d_circ))
+            px, py = length * float(ux[i_circ]), length * float(uy[i_circ])
+            if len(surfaces.x1):
+                hidden = _hidden(surfaces, ex1, ey1, silent & (dist2 < d_circ), px, py, -1, i_circ, apex_x, apex_y)
+            else:
+                hidden = _hidden(surfaces, None, None, None, px, py, -1, i_circ, apex_x, apex_y)
+            if hidden:
+                circ_d[i_circ] = math.inf
+                continue
+            return Echo(length, surfaces.circle_names[i_circ], math.acos(float(cos_inc[i_circ])))
+
+
+def _hidden(
+    surfaces: Surfaces,
+    ex1: np.ndarray | None,
+    ey1: np.ndarray | None,
+    blockers: np.ndarray | None,
+    qx: float,
+    qy: float,
+    own_reflector: int,
+    own_circle: int,
+    apex_x: float,
+    apex_y: float,
+) -> bool:
+    """Whether the open ray from the apex to q (relative to the apex) crosses a segment or a circle.
+
+    Crossings at q itself (the surface q is on, segments meeting there) do
+    not count; neither does the candidate's own circle. Only the segments
+    flagged in `blockers` (in the beam, silent, nearer than q) are tested.
+    """
+    n = len(surfaces.segments)
+    if n and ex1 is not None and ey1 is not None and blockers is not None and blockers[:n].any():
+        ex, ey = ex1[:n], ey1[:n]
+        dx, dy = surfaces.dx[:n], surfaces.dy[:n]
+        denom = qx * dy - qy * dx  # cross(q, d)
+        t = (ex * dy - ey * dx) / denom  # along the ray, 1 = at q
+        u = (ex * qy - ey * qx) / denom  # along the segment
+        crossing = (t > 1e-9) & (t < 1.0 - 1e-9) & (u >= 0.0) & (u <= 1.0)
+        if 0 <= own_reflector < n:
+            crossing[own_reflector] = False
+        if crossing.any():
+            return True
+    circ = surfaces.circles
+    if len(circ):
+        vx = circ[:, 0] - apex_x
+        vy = circ[:, 1] - apex_y
+        q2 = qx * qx + qy * qy
+        along = np.clip((vx * qx + vy * qy) / q2, 0.0, 1.0) if q2 > 0 else np.zeros(len(circ))
+        gap2 = (vx - along * qx) ** 2 + (vy - along * qy) ** 2
+        blocking = gap2 < circ[:, 2] ** 2 * (1.0 - 1e-9)
+        if own_circle >= 0:
+            blocking[own_circle] = False
+        if blocking.any():
+            return True
+    return False
+
+
+
 
 
 # Footprint ----------------------------------------------------------------------

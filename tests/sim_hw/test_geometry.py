@@ -198,3 +198,31 @@ def test_footprint_against_circles() -> None:
     assert footprint_contact(surfaces, FP, (0.0, 0.5, 0.0)) == "person"
     empty = build_surfaces([])
     assert footprint_clearance(empty, FP, (0.0, 0.0, 0.0))[0] == math.inf
+
+
+def test_a_silent_glancing_wall_hides_what_is_behind_it() -> None:
+    # A long wall at 40 deg to the axis crosses the whole beam 1 m out; its
+    # normal is 50 deg off the axis, so at the beam edge the incidence is
+    # 35 deg (0.61 rad > 0.5): silent. The wall 2.5 m ahead lies behind it.
+    a, b = (1.0 - 3.0 * math.cos(0.7), -3.0 * math.sin(0.7)), (1.0 + 3.0 * math.cos(0.7), 3.0 * math.sin(0.7))
+    far = wall(2.5, -5.0, 2.5, 5.0, "far")
+    assert cone_echo(build_surfaces([far]), 0.0, 0.0, 0.0, HALF, 3.0, SPEC) is not None
+    surfaces = build_surfaces([(a, b, "glancing"), far])
+    assert cone_echo(surfaces, 0.0, 0.0, 0.0, HALF, 3.0, SPEC) is None
+    # Nor is a person behind it heard.
+    hidden = build_surfaces([(a, b, "glancing")], [(2.0, 0.0, 0.2, "person")])
+    assert cone_echo(hidden, 0.0, 0.0, 0.0, HALF, 3.0, SPEC) is None
+    # With a cut-off that lets the glancing wall be heard, it is the echo.
+    echo = cone_echo(surfaces, 0.0, 0.0, 0.0, HALF, 3.0, 0.7)
+    assert echo is not None and echo.name == "glancing"
+
+
+def test_corners_behind_a_silent_wall_are_not_heard_through_it() -> None:
+    # The same glancing wall, and a box behind it with a corner on the axis:
+    # corners echo from any angle, but not through a wall.
+    a, b = (1.0 - 3.0 * math.cos(0.7), -3.0 * math.sin(0.7)), (1.0 + 3.0 * math.cos(0.7), 3.0 * math.sin(0.7))
+    box = [(2.2, 0.0), (2.6, -0.4), (3.0, 0.0), (2.6, 0.4)]
+    sides = [(box[i], box[(i + 1) % 4], "box") for i in range(4)]
+    alone = cone_echo(build_surfaces(sides), 0.0, 0.0, 0.0, HALF, 3.0, SPEC)
+    assert alone is not None and alone.range_m == pytest.approx(2.2) and alone.incidence_rad == 0.0
+    assert cone_echo(build_surfaces([(a, b, "glancing"), *sides]), 0.0, 0.0, 0.0, HALF, 3.0, SPEC) is None
