@@ -392,7 +392,7 @@ def to_fll(rb: RuleBase) -> str:
     """
 
     def num(v: float) -> str:
-        return f"{v:.6f}"
+        return repr(float(v))
 
     out = [f"Engine: {_fll_ident(rb.name)}"]
     if rb.descriptions.get(""):
