@@ -1,7 +1,7 @@
 """Cost of one emulated control period of the world: 1 s of physics plus a full 4-sonar sweep.
 
 Run: .venv/bin/python benchmarks/bench_world.py [--periods N]
-Map: config/maps/cluttered-hall.toml (the paper's Fig. 12, 49 surfaces).
+Map: config/maps/cluttered-hall.toml (the paper's Fig. 12, 65 surfaces).
 Physics is stepped as the emulator loop steps it while the CB405 ramps:
 20 ms steps at the mean wheel speed of each step. Prints p50 / p99 in µs.
 """
