@@ -138,16 +138,26 @@ def _brute_force(segments: list, apex: tuple, heading: float, half: float, max_r
     return None if best == math.inf else best
 
 
+def _point_segment_distance(p: tuple, seg: tuple) -> float:
+    (x1, y1), (x2, y2), _ = seg
+    dx, dy = x2 - x1, y2 - y1
+    t = max(0.0, min(1.0, ((p[0] - x1) * dx + (p[1] - y1) * dy) / (dx * dx + dy * dy)))
+    return math.hypot(x1 + t * dx - p[0], y1 + t * dy - p[1])
+
+
 coord = st.floats(-4.0, 4.0, allow_nan=False)
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=200, deadline=None)
 @given(
     segs=st.lists(st.tuples(coord, coord, coord, coord), min_size=1, max_size=5),
     heading=st.floats(-math.pi, math.pi),
 )
 def test_cone_query_matches_a_brute_force_search(segs: list, heading: float) -> None:
     segments = [((a, b), (c, d), f"s{i}") for i, (a, b, c, d) in enumerate(segs) if math.hypot(a - c, b - d) > 0.1]
+    # A segment through the sensor itself is degenerate (the apex is in the
+    # cone at distance 0 whatever the direction): leave it out.
+    segments = [seg for seg in segments if _point_segment_distance((0.1, -0.2), seg) > 0.01]
     if not segments:
         return
     surfaces = build_surfaces(segments)
