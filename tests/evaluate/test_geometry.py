@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from wheelchaird.evaluate.geometry import (
     Box,
@@ -73,3 +75,43 @@ def test_segment_distances() -> None:
     scene = wall_scene(((0.0, 1.0), (10.0, 1.0)))
     moves = segment_clearance(scene, np.array([0.0, 0.0]), np.array([[5.0, 0.0], [5.0, 2.0]]))
     assert moves.tolist() == pytest.approx([1.0, 0.0])
+
+
+def _sampled(a: np.ndarray, b: np.ndarray, n: int) -> np.ndarray:
+    return a + np.linspace(0.0, 1.0, n)[:, None] * (b - a)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    x=st.floats(-2, 2), y=st.floats(-2, 2), theta=st.floats(-4, 4),
+    ax=st.floats(-3, 3), ay=st.floats(-3, 3), bx=st.floats(-3, 3), by=st.floats(-3, 3),
+)
+def test_footprint_clearance_matches_dense_sampling(
+    x: float, y: float, theta: float, ax: float, ay: float, bx: float, by: float
+) -> None:
+    a, b = np.array([ax, ay]), np.array([bx, by])
+    scene = wall_scene(((ax, ay), (bx, by)))
+    got = footprint_clearance(scene, BOX, np.array([[x, y, theta]]))[0]
+    corners = BOX.world_corners((x, y, theta))
+    outline = np.concatenate([_sampled(corners[i], corners[(i + 1) % 4], 400) for i in range(4)])
+    wall = _sampled(a, b, 800)
+    sampled = float(np.min(np.hypot(*(outline[:, None, :] - wall[None, :, :]).transpose(2, 0, 1))))
+    # The boundaries' sampled distance bounds the exact one from above (to sampling error);
+    # when the wall is inside or crosses the box, the exact one is 0.
+    assert got <= sampled + 1e-9
+    if got > 0:
+        assert sampled - got < 0.01
+    else:
+        assert sampled < 0.01 or _any_inside(wall, (x, y, theta))
+
+
+def _to_body_single(points: np.ndarray, pose: tuple[float, float, float]) -> np.ndarray:
+    x, y, theta = pose
+    c, s = math.cos(theta), math.sin(theta)
+    d = points - [x, y]
+    return np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]])
+
+
+def _any_inside(points: np.ndarray, pose: tuple[float, float, float]) -> bool:
+    body = _to_body_single(points, pose)
+    return bool(np.any((body[:, 0] >= BOX.x_min) & (body[:, 0] <= BOX.x_max) & (np.abs(body[:, 1]) <= BOX.y_max)))

@@ -2,8 +2,9 @@
 
 Definitions (each a field of `RunMetrics`; None when the telemetry lacks what it needs):
 - `result`: the end line's result, or `incomplete` when the file has no end line.
-- `time_to_goal_s`: the time of the first `arrived` cycle (else the end line's
-  time) of a run whose result is `arrived`.
+- `time_to_goal_s`: from the first cycle to the first `arrived` cycle (else
+  to the end line) of a run whose result is `arrived` (the start checks
+  before the first cycle are not driving time).
 - `path_length_m`: the length of the true path (`truth`), or of the EKF path
   when the run has no truth (a real chair); `path_source` says which.
 - `path_length_ratio`: that length over the shortest collision-free path
@@ -203,7 +204,8 @@ def compute_metrics(
     time_to_goal = None
     if result == "arrived":
         arrived = [i for i, m in enumerate(trace.modes) if m == "arrived"]
-        time_to_goal = float(trace.t[arrived[0]]) if arrived else trace.end_t
+        t_end = float(trace.t[arrived[0]]) if arrived else trace.end_t
+        time_to_goal = None if t_end is None or not trace.cycles else t_end - float(trace.t[0])
 
     length = path_length(driven) if ok.any() else None
     shortest = ratio = None

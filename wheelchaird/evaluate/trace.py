@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -80,7 +80,6 @@ class Trace:
     result: str | None  # None: the run has no end line (crashed or still running)
     end_t: float | None
     reason: str = ""
-    extra: dict[str, Any] = field(default_factory=dict)
 
     @property
     def cycles(self) -> int:
