@@ -69,12 +69,15 @@ class EventSchedule:
     def next_time(self) -> float:
         return self._heap[0].t if self._heap else math.inf
 
-    def run_due(self, t: float) -> None:
-        """Run every action due at or before `t`, in time then file order."""
+    def run_due(self, t: float) -> int:
+        """Run every action due at or before `t`, in time then file order; returns how many ran."""
+        ran = 0
         while self._heap and self._heap[0].t <= t:
             action = heapq.heappop(self._heap)
             action.run(action.t)
             self.history.append(EventRecord(action.t, action.label))
+            ran += 1
+        return ran
 
 
 def _end(event: Any) -> float:

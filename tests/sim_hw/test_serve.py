@@ -1,0 +1,69 @@
+"""`wheelchair-sim serve`: both boards behind ptys, a real pyserial master over the tty, clean exit on SIGTERM."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import serial
+
+from firmware_protocol.frames import decode_response
+from firmware_protocol.registers import CB405_BOARD_ID, PIC_BOARD_ID, read_cb405_inputs_request, read_pic_inputs_request
+from tests.sim_hw.emulated import ROOT
+
+
+def _wait_for(paths: list[Path], process: subprocess.Popen[bytes], limit_s: float = 20.0) -> None:
+    start = time.perf_counter()
+    while not all(p.is_symlink() for p in paths):
+        if process.poll() is not None:
+            raise AssertionError(f"serve exited early: {process.stderr.read().decode() if process.stderr else ''}")
+        if time.perf_counter() - start > limit_s:
+            raise AssertionError("serve did not create its links")
+        time.sleep(0.05)
+
+
+@pytest.mark.skipif(not hasattr(os, "openpty"), reason="needs ptys")
+def test_serve_answers_a_real_master_over_ptys_and_removes_its_links(tmp_path: Path) -> None:
+    cb405_link, pic_link = tmp_path / "cb405", tmp_path / "pic"
+    process = subprocess.Popen(
+        [sys.executable, "-m", "sim_hw.cli", "serve", "--cb405", str(cb405_link), "--pic", str(pic_link)],
+        cwd=ROOT,
+        stderr=subprocess.PIPE,
+    )
+    try:
+        _wait_for([cb405_link, pic_link], process)
+        with serial.Serial(str(cb405_link), baudrate=19200, parity="N", timeout=2.0) as port:
+            port.write(bytes.fromhex("01 04 00 00 00 0E 71 CE"))
+            reply = decode_response(port.read(33), expect=read_cb405_inputs_request())
+            assert reply.values[0] == CB405_BOARD_ID
+        with serial.Serial(str(pic_link), baudrate=19200, parity="N", timeout=2.0) as port:
+            port.write(bytes.fromhex("02 04 00 00 00 20 F1 E1"))
+            reply = decode_response(port.read(69), expect=read_pic_inputs_request())
+            assert reply.values[0] == PIC_BOARD_ID
+            # a frame for another address gets silence, over the tty too
+            port.write(bytes.fromhex("11 03 00 6B 00 03 76 87"))
+            port.timeout = 0.3
+            assert port.read(1) == b""
+    finally:
+        process.send_signal(signal.SIGTERM)
+        code = process.wait(timeout=20)
+    assert code == 0
+    assert not cb405_link.exists() and not cb405_link.is_symlink()
+    assert not pic_link.is_symlink()
+
+
+def test_serve_refuses_to_replace_a_real_file(tmp_path: Path) -> None:
+    (tmp_path / "cb405").write_text("keep me")
+    result = subprocess.run(
+        [sys.executable, "-m", "sim_hw.cli", "serve", "--cb405", str(tmp_path / "cb405"), "--pic", str(tmp_path / "pic")],
+        cwd=ROOT, capture_output=True, timeout=60,
+    )
+    assert result.returncode == 2
+    assert b"not a symlink" in result.stderr
+    assert (tmp_path / "cb405").read_text() == "keep me"
+    assert not (tmp_path / "pic").is_symlink()
