@@ -75,6 +75,7 @@ class World:
         self._estop = False
         self._motor_fault = False
         self._battery_mv = DEFAULT_BATTERY_MV
+        self._bus_fault = False
         self.collided: str | None = None
         self._budget_m = -1.0  # clearance left before an exact check is due
         self._check_collision()
@@ -198,13 +199,26 @@ class World:
         """False when sonar `channel` is dead (the PIC reports 0xFFFF) or not fitted."""
         return 0 <= channel < self.sensor_count and not self.sonars.dead[channel]
 
+    def bus_fault(self) -> bool:
+        """Whether the SRF08s' I2C bus is failing (the PIC raises STATUS.BUS_FAULT)."""
+        return self._bus_fault
+
+    def set_bus_fault(self, fault: bool) -> None:
+        """Make the sonar bus fail or recover."""
+        self._bus_fault = bool(fault)
+
+    def _channel(self, channel: int) -> int:
+        if not 0 <= channel < self.sensor_count:
+            raise IndexError(f"no sonar {channel}: the chair has {self.sensor_count} (0-based)")
+        return channel
+
     def set_sensor_stuck(self, channel: int, stuck: bool) -> None:
         """A stuck sonar repeats its last range (event `sensor_stuck`)."""
-        self.sonars.stuck[channel] = bool(stuck)
+        self.sonars.stuck[self._channel(channel)] = bool(stuck)
 
     def set_sensor_dead(self, channel: int, dead: bool) -> None:
         """A dead sonar reports a fault (event `sensor_dead`)."""
-        self.sonars.dead[channel] = bool(dead)
+        self.sonars.dead[self._channel(channel)] = bool(dead)
 
     def true_range(self, channel: int) -> float | None:
         """The noise-free range sonar `channel` would measure now, up to its mount's max range."""

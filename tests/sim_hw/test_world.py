@@ -55,6 +55,13 @@ def test_settable_state_is_what_the_boards_read(chair: ChairSpec) -> None:
     with pytest.raises(ValueError):
         world.set_battery_mv(70_000)
     assert world.joystick() == (0.3, -1.0)
+    assert world.bus_fault() is False
+    world.set_bus_fault(True)
+    assert world.bus_fault() is True
+    with pytest.raises(IndexError):
+        world.set_sensor_dead(-1, True)  # not the last sensor by Python's negative index
+    with pytest.raises(IndexError):
+        world.set_sensor_stuck(4, True)
 
 
 def test_driving_moves_the_chair_and_counts_the_encoders(chair: ChairSpec) -> None:
@@ -135,3 +142,19 @@ def test_same_scenario_and_seed_give_the_same_world(chair: ChairSpec) -> None:
         return out
 
     assert run() == run()
+
+
+@pytest.mark.parametrize("protocol_name", ["Cb405Plant", "PicPlant"])
+def test_world_has_every_method_of_the_boards_plants_with_their_parameters(chair: ChairSpec, protocol_name: str) -> None:
+    import inspect
+
+    from sim_hw import plant
+
+    protocol = getattr(plant, protocol_name)
+    world = World(ROOM, chair)
+    methods = [name for name, value in vars(protocol).items() if callable(value) and not name.startswith("_")]
+    assert methods
+    for name in methods:
+        wanted = list(inspect.signature(getattr(protocol, name)).parameters)[1:]
+        have = list(inspect.signature(getattr(world, name)).parameters)
+        assert have == wanted, f"World.{name}{have} vs {protocol_name}.{name}{wanted}"
