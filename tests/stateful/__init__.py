@@ -1,0 +1,1 @@
+"""Stateful (hypothesis RuleBasedStateMachine) tests: random sequences of events never make the chair move unasked."""
