@@ -85,6 +85,8 @@ class GovernorResult:
 _ARC_SAMPLES = 9
 _TRAVEL_SAMPLES = 16
 _EPS_SPEED = 1e-4
+# Fractions of the commanded speed tried, fastest first, before the governor gives up and stops.
+_SCALES = (1.0, 0.75, 0.5, 0.3, 0.15)
 
 
 class SweptRegion:
@@ -115,8 +117,17 @@ class SweptRegion:
             & (np.abs(points[..., 1]) <= half)
         )
 
-    def hits(self, left_m_s: float, right_m_s: float, points: np.ndarray) -> np.ndarray:
-        """For each point (N x 2, body frame now), whether the motion would reach it."""
+    def fastest_point_m_s(self, left_m_s: float, right_m_s: float) -> float:
+        """Speed of the footprint's fastest point (one of its widened corners) for this command."""
+        v = (left_m_s + right_m_s) / 2.0
+        omega = (right_m_s - left_m_s) / self.track_m
+        corners = self.footprint.corners()
+        corners[:, 1] = np.sign(corners[:, 1]) * (np.abs(corners[:, 1]) + self.margin_m)
+        return float(np.hypot(v - omega * corners[:, 1], omega * corners[:, 0]).max())
+
+    def hits(self, left_m_s: float, right_m_s: float, points: np.ndarray, travel_m: float | None = None) -> np.ndarray:
+        """For each point (N x 2, body frame now), whether the motion would reach it within
+        `travel_m` of travel of the fastest footprint point (default: the stop distance)."""
         points = np.asarray(points, dtype=float).reshape(-1, 2)
         v = (left_m_s + right_m_s) / 2.0
         omega = (right_m_s - left_m_s) / self.track_m
@@ -128,7 +139,7 @@ class SweptRegion:
         fastest = float(speeds.max())
         if fastest < _EPS_SPEED or len(points) == 0:
             return np.zeros(len(points), dtype=bool)
-        tau_max = self.stop_distance_m / fastest
+        tau_max = (self.stop_distance_m if travel_m is None else travel_m) / fastest
         taus = np.linspace(0.0, tau_max, _TRAVEL_SAMPLES + 1)
         theta = omega * taus
         if abs(omega) < 1e-9:
@@ -177,7 +188,7 @@ class Governor:
         self.region = SweptRegion(footprint, track_m, settings.stop_distance_m, settings.lateral_margin_m)
         self.previous = (0.0, 0.0)
         # An echo farther than this from its sensor cannot reach the swept region.
-        self._relevant_m = settings.stop_distance_m + footprint.length + footprint.width
+        self._relevant_m = self.travel_m(settings.max_wheel_speed_m_s, settings.max_wheel_speed_m_s) + footprint.length + footprint.width
 
     def reset(self, left_m_s: float = 0.0, right_m_s: float = 0.0) -> None:
         """Forget the ramp (after a stop, a fault or manual driving: start from what the wheels do)."""
@@ -189,17 +200,32 @@ class Governor:
         self.previous = (0.0, 0.0)
         return GovernorResult(0.0, 0.0, reason, stopped=True)
 
-    def obstacle(self, left_m_s: float, right_m_s: float, ranges_m: Sequence[float | None]) -> int | None:
+    def travel_m(self, left_m_s: float, right_m_s: float) -> float:
+        """How far the fastest footprint point may go before the chair can have stopped:
+        a period at this speed, then braking at the acceleration limit, plus the stop distance."""
+        s = self.settings
+        v = self.region.fastest_point_m_s(left_m_s, right_m_s)
+        return s.stop_distance_m + v * s.period_s + v * v / (2.0 * s.max_accel_m_s2)
+
+    def obstacle(self, left_m_s: float, right_m_s: float, ranges_m: Sequence[float | None],
+                 travel_m: float | None = None) -> int | None:
         """The index of a sensor whose echo lies in the swept region, or None."""
         for index, (mount, range_m) in enumerate(zip(self.sonars, ranges_m)):
             if range_m is None or range_m > self._relevant_m:
                 continue
-            if self.region.hits(left_m_s, right_m_s, echo_arc(mount, range_m)).any():
+            if self.region.hits(left_m_s, right_m_s, echo_arc(mount, range_m), travel_m).any():
                 return index
         return None
 
-    def apply(self, left_m_s: float, right_m_s: float, ranges_m: Sequence[float | None]) -> GovernorResult:
-        """The command to write this period, given the controller's wish and the latest ranges."""
+    def apply(
+        self,
+        left_m_s: float,
+        right_m_s: float,
+        ranges_m: Sequence[float | None],
+        remembered: np.ndarray | None = None,
+    ) -> GovernorResult:
+        """The command to write this period, given the controller's wish, the latest ranges and
+        the remembered echo points (body frame, see `EchoMemory`)."""
         s = self.settings
         if not (math.isfinite(left_m_s) and math.isfinite(right_m_s)):
             return self._zero("non-finite command")
@@ -218,8 +244,131 @@ class Governor:
         if (limited_left, limited_right) != (left_m_s, right_m_s):
             reason = "accel limit"
         left_m_s, right_m_s = limited_left, limited_right
-        blocked = self.obstacle(left_m_s, right_m_s, ranges_m)
-        if blocked is not None:
-            return self._zero(f"obstacle within {s.stop_distance_m:.2f} m of travel (sensor {blocked})")
+        # The fastest speed, in the commanded direction, at which nothing seen or
+        # remembered lies within the travel to the next decision plus braking.
+        if max(abs(left_m_s), abs(right_m_s)) >= _EPS_SPEED:
+            blocked: int | None = None
+            for scale in _SCALES:
+                l, r = left_m_s * scale, right_m_s * scale
+                travel = self.travel_m(l, r)
+                blocked = self.obstacle(l, r, ranges_m, travel)
+                if blocked is None and remembered is not None and len(remembered):
+                    if self.region.hits(l, r, remembered, travel).any():
+                        blocked = -1
+                if blocked is None:
+                    if scale < 1.0:
+                        reason = f"slowed to {scale:.0%} for an obstacle ahead"
+                    left_m_s, right_m_s = l, r
+                    break
+            if blocked is not None:
+                which = "a remembered echo or wall" if blocked == -1 else f"sensor {blocked}"
+                return self._zero(f"obstacle within the stopping travel ({which})")
         self.previous = (left_m_s, right_m_s)
         return GovernorResult(left_m_s, right_m_s, reason)
+
+
+class EchoMemory:
+    """Recent echoes kept in the odometry frame, so an obstacle that left every beam is not forgotten.
+
+    The sonars are sparse: a carton seen ahead at 0.9 m leaves the narrow
+    front beam as the chair closes in, and nothing sees the chair's front
+    corners up close. So each echo's arc (where it could have come from) is
+    remembered for `memory_s` in the odometry frame (dead reckoning is exact
+    enough over a few metres), and forgotten point by point as soon as a
+    later beam looks through it (the sensor reads farther than the point:
+    that part of the arc was empty). What is left is checked by the governor
+    like a live echo, and fed to the switch and the avoidance controller as
+    the range of the sector it lies in.
+    """
+
+    def __init__(self, sonars: Sequence[SonarMount], memory_s: float = 30.0, max_range_m: float = 1.5,
+                 clear_margin_m: float = 0.05) -> None:
+        self.sonars = list(sonars)
+        self.memory_s = memory_s
+        self.max_range_m = max_range_m
+        self.clear_margin_m = clear_margin_m
+        self.forget_beyond_m = 4.0
+        self._points = np.zeros((0, 2))
+        self._times = np.zeros(0)
+
+    def __len__(self) -> int:
+        return len(self._points)
+
+    def reset(self) -> None:
+        self._points = np.zeros((0, 2))
+        self._times = np.zeros(0)
+
+    @staticmethod
+    def _to_world(pose: Sequence[float], body: np.ndarray) -> np.ndarray:
+        x, y, th = pose
+        c, s = math.cos(th), math.sin(th)
+        return np.stack([x + c * body[:, 0] - s * body[:, 1], y + s * body[:, 0] + c * body[:, 1]], axis=-1)
+
+    @staticmethod
+    def _to_body(pose: Sequence[float], world: np.ndarray) -> np.ndarray:
+        x, y, th = pose
+        c, s = math.cos(th), math.sin(th)
+        dx, dy = world[:, 0] - x, world[:, 1] - y
+        return np.stack([c * dx + s * dy, -s * dx + c * dy], axis=-1)
+
+    def update(self, t_s: float, pose: Sequence[float], ranges_m: Sequence[float | None]) -> None:
+        """Forget what the current beams see through, then remember the current echoes."""
+        if not all(math.isfinite(v) for v in pose):
+            self.reset()
+            return
+        # Forget by evidence (a beam looking through), by distance (out of reach),
+        # and by age: a spurious arc point no beam ever looks through again would
+        # otherwise block the chair for good. The age limit is the weak point:
+        # docs/safety.md says what it costs.
+        keep = self._times >= t_s - self.memory_s
+        if len(self._points) and all(math.isfinite(v) for v in pose):
+            keep &= np.hypot(self._points[:, 0] - pose[0], self._points[:, 1] - pose[1]) <= self.forget_beyond_m
+        self._points, self._times = self._points[keep], self._times[keep]
+        if len(self._points):
+            body = self._to_body(pose, self._points)
+            seen_through = np.zeros(len(body), dtype=bool)
+            for mount, range_m in zip(self.sonars, ranges_m):
+                if range_m is not None and not math.isfinite(range_m):
+                    continue
+                reach = (self.max_range_m * 2.0 if range_m is None else range_m) - self.clear_margin_m
+                dx, dy = body[:, 0] - mount.x, body[:, 1] - mount.y
+                rho = np.hypot(dx, dy)
+                bearing = np.abs(np.arctan2(np.sin(np.arctan2(dy, dx) - mount.theta), np.cos(np.arctan2(dy, dx) - mount.theta)))
+                seen_through |= (bearing <= 0.8 * mount.half_angle) & (rho < reach)
+            self._points, self._times = self._points[~seen_through], self._times[~seen_through]
+        new = [echo_arc(m, r) for m, r in zip(self.sonars, ranges_m)
+               if r is not None and math.isfinite(r) and r <= self.max_range_m]
+        if new:
+            arcs = np.concatenate(new)
+            self._points = np.concatenate([self._points, self._to_world(pose, arcs)])
+            self._times = np.concatenate([self._times, np.full(len(arcs), t_s)])
+
+    def points_body(self, pose: Sequence[float]) -> np.ndarray:
+        """The remembered points in the body frame at `pose`."""
+        if not len(self._points) or not all(math.isfinite(v) for v in pose):
+            return np.zeros((0, 2))
+        return self._to_body(pose, self._points)
+
+    def sector_ranges(self, pose: Sequence[float], sectors: Sequence[int], front_half_angle_rad: float = 0.35,
+                      ) -> list[float | None]:
+        """For the left, front, right sensors (indices): the nearest remembered point of each sector.
+
+        A point belongs to the front sector when its bearing from the front
+        sensor is within +/- front_half_angle_rad, else to the left or the
+        right one; its range is its distance from that sector's sensor.
+        """
+        out: list[float | None] = [None] * len(sectors)
+        body = self.points_body(pose)
+        if not len(body):
+            return out
+        left, front, right = (self.sonars[i] for i in sectors)
+        ahead = body[:, 0] > front.x - 0.5  # points well behind the front do not steer it
+        bearing = np.arctan2(body[:, 1] - front.y, body[:, 0] - front.x)
+        for slot, mount, mask in (
+            (0, left, ahead & (bearing > front_half_angle_rad)),
+            (1, front, ahead & (np.abs(bearing) <= front_half_angle_rad)),
+            (2, right, ahead & (bearing < -front_half_angle_rad)),
+        ):
+            if mask.any():
+                out[slot] = float(np.hypot(body[mask, 0] - mount.x, body[mask, 1] - mount.y).min())
+        return out

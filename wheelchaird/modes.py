@@ -283,9 +283,13 @@ class FaultMonitor:
         return self.failures[board] >= self.settings.max_consecutive_failures
 
     def check(
-        self, cb405: Cb405Inputs | None, pic: PicInputs | None, driving: bool
+        self, cb405: Cb405Inputs | None, pic: PicInputs | None, driving: bool, count_sweep: bool = True
     ) -> tuple[list[str], bool]:
-        """(fault reasons, degraded): reasons latch a fault; degraded only zeroes this cycle."""
+        """(fault reasons, degraded): reasons latch a fault; degraded only zeroes this cycle.
+
+        `count_sweep=False` judges a reading without counting it towards a
+        stalled sweep (an extra read between cycles, e.g. for `resume`).
+        """
         s = self.settings
         reasons: list[str] = []
         degraded = False
@@ -305,11 +309,12 @@ class FaultMonitor:
         else:
             if pic.status & PicStatus.BUS_FAULT:
                 reasons.append("pic sonar bus fault")
-            if self._last_sweep is not None and pic.sweep_seq == self._last_sweep:
-                self._stalled += 1
-            else:
-                self._stalled = 0
-            self._last_sweep = pic.sweep_seq
+            if count_sweep:
+                if self._last_sweep is not None and pic.sweep_seq == self._last_sweep:
+                    self._stalled += 1
+                else:
+                    self._stalled = 0
+                self._last_sweep = pic.sweep_seq
             if self._stalled >= s.sweep_stall_cycles:
                 reasons.append(f"sonar sweep stalled (SWEEP_SEQ {pic.sweep_seq} for {self._stalled} cycles)")
             max_age_ms = s.sonar_max_age_s * 1000.0

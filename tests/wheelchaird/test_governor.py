@@ -170,3 +170,61 @@ def test_stop_resets_the_ramp() -> None:
     assert g.apply(0.2, 0.2, [None, 0.1, None, None]).stopped
     out = g.apply(0.25, 0.25, FAR)
     assert out.left_m_s == pytest.approx(0.1)
+
+
+# ---- speed scaled to the stopping travel ---------------------------------------------
+
+def test_slows_down_instead_of_stopping_when_an_echo_is_ahead_but_beyond_the_stop_distance() -> None:
+    # at 0.25 m/s the travel to the next decision plus braking is 0.25 + 0.25 + 0.125 m
+    g = governor(max_accel_m_s2=10.0)
+    out = g.apply(0.25, 0.25, [None, 0.45, None, None])
+    assert not out.stopped
+    assert 0.0 < out.left_m_s < 0.25 and out.left_m_s == pytest.approx(out.right_m_s)
+    assert "slowed" in (out.reason or "")
+
+
+def test_travel_grows_with_speed() -> None:
+    g = governor()
+    assert g.travel_m(0.0, 0.0) == pytest.approx(0.25)
+    assert g.travel_m(0.1, 0.1) < g.travel_m(0.25, 0.25)
+
+
+# ---- remembered echoes and walls -------------------------------------------------------
+
+def test_remembered_point_in_the_path_stops_the_chair() -> None:
+    g = governor()
+    point = np.array([[FOOTPRINT.front_x + 0.1, -0.3]])  # ahead of the front-right corner: no beam sees it
+    assert g.apply(0.2, 0.2, FAR, point).stopped
+    assert not g.apply(0.2, 0.2, FAR, np.array([[FOOTPRINT.front_x + 0.1, -0.6]])).stopped
+
+
+def test_echo_memory_keeps_what_left_the_beam_and_forgets_what_a_beam_sees_through() -> None:
+    from wheelchaird.governor import EchoMemory
+
+    memory = EchoMemory(SONARS)
+    # t = 0, at the origin: the front sensor hears something 0.9 m ahead
+    memory.update(0.0, (0.0, 0.0, 0.0), [None, 0.9, None, None])
+    assert len(memory) > 0
+    # 0.5 m further on the front sensor hears nothing ahead (the carton is off to the
+    # right, outside the narrow beam): the arc points it looks through are forgotten,
+    # the ones off its axis are kept, in the body frame of the new pose
+    memory.update(1.0, (0.5, 0.0, 0.0), [None, None, None, None])
+    kept = memory.points_body((0.5, 0.0, 0.0))
+    assert len(kept) > 0
+    assert np.all(np.abs(kept[:, 1]) > 0.05)
+    assert np.allclose(np.hypot(kept[:, 0] - 0.3, kept[:, 1]), 0.9, atol=1e-9)
+    # they feed the sector ranges (left / front / right of the front sensor)
+    sectors = memory.sector_ranges((0.5, 0.0, 0.0), [0, 1, 2])
+    assert sectors[0] is not None and sectors[2] is not None
+    # too old: forgotten
+    memory.update(100.0, (0.5, 0.0, 0.0), [None, None, None, None])
+    assert len(memory) == 0
+
+
+def test_echo_memory_forgets_points_out_of_reach() -> None:
+    from wheelchaird.governor import EchoMemory
+
+    memory = EchoMemory(SONARS)
+    memory.update(0.0, (0.0, 0.0, 0.0), [0.5, None, None, None])
+    memory.update(1.0, (10.0, 0.0, 0.0), [None, None, None, None])
+    assert len(memory) == 0

@@ -1,0 +1,777 @@
+"""The daemon: start checks, the control cycle (poll, localise, decide, govern, command, record), stop.
+
+One `Daemon` owns both board links and runs every cycle on the injected
+clock. Control requests (from the socket's thread, or from the emulate wiring
+in this thread) go through `handle(request)`: `status` is answered from a
+snapshot at once; the others are queued and executed by the cycle thread
+between two steps of its work, waking its sleep, so a `stop` acts at once.
+
+Default to stop: every state but seek and avoid commands zero; any exception
+inside a cycle sends a zero command (if the CB405 still answers) and faults;
+a board that stops answering gets the zero command from the board's own
+watchdog (it is in AUTO only while driving, WATCHDOG_MS <= 1.5 periods).
+"""
+
+from __future__ import annotations
+
+import math
+import queue
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import structlog
+
+from firmware_protocol.registers import (
+    SENSOR_MISSING,
+    Cb405Inputs,
+    Cb405Status,
+    Mode,
+    PicInputs,
+    range_m,
+)
+from wheelchaird.boards import BoardIdentity, Cb405Client, PicClient
+from wheelchaird.chairconfig import ChairConfig, load_chair
+from wheelchaird.clock import Clock
+from wheelchaird.config import DaemonConfig
+from wheelchaird.controllers import AvoidController, SeekController, goal_polar
+from wheelchaird.cycle import CycleTimer, wait_until
+from wheelchaird.ekf import Ekf
+from wheelchaird.errors import ConfigError
+from wheelchaird.governor import EchoMemory, Footprint, Governor, GovernorSettings, SonarMount
+from wheelchaird.link import BoardLink, LinkError, transact_all
+from wheelchaird.mapfile import MapModel, load_map
+from wheelchaird.modes import DRIVING, FaultMonitor, FaultSettings, ModeMachine, Observation
+from wheelchaird.odometry import Odometry
+from wheelchaird.switch import HysteresisSwitch
+
+log = structlog.get_logger(module="wheelchaird.daemon")
+
+Pose = tuple[float, float, float]
+TruthSource = Callable[[], Pose]
+# How long a control request waits for the cycle thread before it is answered "busy".
+REQUEST_TIMEOUT_S = 5.0
+# Spacing of the map's wall points the governor checks (m): below the lateral margin.
+WALL_SAMPLE_M = 0.02
+
+
+class StartError(RuntimeError):
+    """The start checks failed (a port does not open, a board is not the one expected)."""
+
+
+def _default_cpu_clock() -> Callable[[], float]:
+    """CPU-time-like seconds from wheelchaird.clock (the only module that reads time.*)."""
+    from wheelchaird import clock as clock_module
+
+    for name in ("perf_counter", "perf_counter_s", "cpu_clock"):
+        candidate = getattr(clock_module, name, None)
+        if callable(candidate):
+            return candidate
+    return lambda: 0.0  # no measuring clock available: compute_ms reads 0
+
+
+@dataclass
+class Request:
+    """A control request queued for the cycle thread, and where its reply goes."""
+
+    cmd: str
+    args: dict[str, Any]
+    reply: dict[str, Any] | None = None
+    done: threading.Event = field(default_factory=threading.Event)
+
+
+class Localiser:
+    """The EKF (wheelchaird.ekf, eq. 7-18) behind the three calls the cycle makes."""
+
+    def __init__(self, config: DaemonConfig, chair: ChairConfig, building: MapModel) -> None:
+        self.p0 = np.diag(config.ekf.p0)
+        self.ekf = Ekf(config.ekf, chair, building)
+
+    def reset(self, pose: Pose) -> None:
+        self.ekf.reset(pose, self.p0)
+
+    def predict(self, v_left_m_s: float, v_right_m_s: float, dt_s: float) -> None:
+        self.ekf.predict(v_left_m_s, v_right_m_s, dt_s)
+
+    def update(self, ranges_m: list[float | None]) -> Any:
+        return self.ekf.update_ranges(ranges_m)
+
+    @property
+    def pose(self) -> np.ndarray:
+        return self.ekf.pose
+
+    @property
+    def cov(self) -> np.ndarray:
+        return self.ekf.cov
+
+
+@dataclass
+class CycleRecord:
+    """What one cycle did (also the telemetry record, see `telemetry()`)."""
+
+    k: int
+    t: float
+    mode: str
+    reason: str | None
+    pose: list[float] | None
+    cov: list[list[float]] | None
+    odom: list[float] | None
+    truth: list[float] | None
+    ranges: list[float | None]
+    wheel: list[float]
+    cmd: list[float] | None
+    goal: list[float] | None
+    compute_ms: float
+    latency_ms: float | None
+    governor: str | None = None
+
+    def telemetry(self) -> dict[str, Any]:
+        record: dict[str, Any] = {
+            "k": self.k, "t": self.t, "mode": self.mode, "pose": self.pose, "cov": self.cov,
+            "odom": self.odom, "ranges": self.ranges, "wheel": self.wheel,
+            "cmd": self.cmd, "goal": self.goal,
+            "compute_ms": self.compute_ms, "latency_ms": self.latency_ms,
+        }
+        if self.truth is not None:
+            record["truth"] = self.truth
+        if self.reason:
+            record["reason"] = self.reason
+        if self.governor:
+            record["governor"] = self.governor
+        return record
+
+
+class Daemon:
+    """The chair's controller. `start()`, then `run()` (or `run_cycle()` per step), then `shutdown()`."""
+
+    def __init__(
+        self,
+        config: DaemonConfig,
+        clock: Clock,
+        *,
+        cpu_clock: Callable[[], float] | None = None,
+        truth: TruthSource | None = None,
+        telemetry: Any = None,
+        notifier: Any = None,
+        on_cycle: Callable[[CycleRecord], None] | None = None,
+    ) -> None:
+        # Everything read from files happens here, before a port is opened.
+        self.config = config
+        self.clock = clock
+        self.cpu_clock = cpu_clock or _default_cpu_clock()
+        self.truth = truth
+        self.telemetry = telemetry
+        self.notifier = notifier
+        self.on_cycle = on_cycle
+        self.chair = load_chair(config.chair)
+        self.building = load_map(config.map)
+        self.avoid = AvoidController.from_config(config.fuzzy.avoid)
+        self.seek = SeekController.from_config(config.fuzzy.seek, config.fuzzy.goal_tolerance_m)
+        self.period_s = config.cycle.period_s
+        names = [s.name for s in self.chair.sensors]
+        try:
+            self.avoid_sensors = [names.index(n) for n in ("left", "front", "right")]
+        except ValueError as exc:
+            raise ConfigError(f"{config.chair}: sensors: need sensors named left, front and right ({exc})") from exc
+        fp = self.chair.footprint
+        limits = self.chair.limits
+        g = config.governor
+        self.max_accel_m_s2 = g.max_accel_m_s2 or limits.accel_limit_m_s2
+        self.governor = Governor(
+            GovernorSettings(
+                max_wheel_speed_m_s=g.max_wheel_speed_m_s or limits.max_wheel_speed_m_s,
+                max_accel_m_s2=self.max_accel_m_s2,
+                stop_distance_m=g.stop_distance_m,
+                lateral_margin_m=g.lateral_margin_m,
+                period_s=self.period_s,
+            ),
+            Footprint(fp.length, fp.width, fp.axle_to_back),
+            self.chair.drive.track_m,
+            [SonarMount(s.x, s.y, s.theta, s.half_angle) for s in self.chair.sensors],
+        )
+        self.memory = EchoMemory(self.governor.sonars)
+        self.wall_points = _sample_walls(self.building.segments(), WALL_SAMPLE_M)
+        self.modes = ModeMachine(HysteresisSwitch(config.switch.low_m, config.switch.high_m))
+        f = config.faults
+        self.monitor = FaultMonitor(
+            FaultSettings(f.max_consecutive_failures, f.sonar_max_age_s, f.sweep_stall_cycles),
+            sensor_count=len(self.chair.sensors),
+        )
+        self.odometry = Odometry(self.chair.counts_per_m, self.chair.drive.track_m)
+        self.localiser = Localiser(config, self.chair, self.building)
+        self.pose_known = False
+        self.odom_pose: np.ndarray | None = None
+        self.cb405: Cb405Client | None = None
+        self.pic: PicClient | None = None
+        self.identities: dict[str, BoardIdentity] = {}
+        self.timer: CycleTimer | None = None
+        self.seq = 0
+        self.last_cb405: Cb405Inputs | None = None
+        self.last_pic: PicInputs | None = None
+        self.last_ranges: list[float | None] = [None] * len(self.chair.sensors)
+        self.last_wheel = [0.0, 0.0]
+        self.last_cmd = (0.0, 0.0)
+        self.last_record: CycleRecord | None = None
+        self.commands_sent = 0
+        self._requests: queue.Queue[Request] = queue.Queue()
+        self._wake = threading.Event()
+        self._stop_requested = threading.Event()
+        self._lock = threading.Lock()
+        self._snapshot: dict[str, Any] = {"mode": "idle"}
+        self._cycle_thread: int | None = None
+        self._loop_running = False
+        self._needs_recheck: set[str] = set()
+        self.shutdown_done = False
+
+    # ------------------------------------------------------------------ start
+    def _link(self, name: str) -> BoardLink:
+        b = getattr(self.config.boards, name)
+        return BoardLink(
+            b.port, baudrate=b.baudrate, parity=b.parity, clock=self.clock,
+            timeout_s=b.timeout_s, retries=b.retries, name=name,
+        )
+
+    def start(self) -> None:
+        """Open both ports, check the boards, put the CB405 in STOP with zero setpoints, configure it."""
+        try:
+            self.cb405 = Cb405Client(self._link("cb405"))
+            self.pic = PicClient(self._link("pic"))
+            for name, client in (("cb405", self.cb405), ("pic", self.pic)):
+                self.identities[name] = client.identify()
+                log.info("board_identified", board=name, board_id=hex(self.identities[name].board_id),
+                         fw_version=self.identities[name].version)
+            self._board_stop()
+            self._configure_cb405()
+            self._configure_pic()
+        except LinkError as exc:
+            self.close_ports()
+            raise StartError(str(exc)) from exc
+        self._await_first_sweep()
+        inputs = self.cb405.read_inputs()
+        self.last_cb405 = inputs
+        start_pose = self.config.start.pose
+        if start_pose is not None:
+            self.set_pose(start_pose.x, start_pose.y, start_pose.theta)
+        else:
+            self.odometry.reset((0.0, 0.0, 0.0), inputs.enc_left, inputs.enc_right, inputs.tick_ms)
+        self.timer = CycleTimer(self.clock.now(), self.period_s)
+        self._publish(None)
+        log.info("ready", period_s=self.period_s, watchdog_ms=self.config.boards.cb405.watchdog_ms)
+        if self.notifier is not None:
+            self.notifier.ready("boards checked, MODE=STOP")
+
+    def _await_first_sweep(self, limit_s: float = 2.0) -> None:
+        """After a reset the PIC reads 0xFFFF until each sensor has fired once: wait for a sweep.
+
+        If none comes within `limit_s`, start anyway: the first cycle's fault
+        monitor reports the sensors, so a dead ranger is a fault, not a hang.
+        """
+        assert self.pic is not None
+        n = len(self.chair.sensors)
+        deadline = self.clock.now() + limit_s
+        while True:
+            try:
+                inputs = self.pic.read_inputs()
+                if inputs.sweep_seq != 0 and all(r != 0xFFFF for r in inputs.ranges_mm[:n]):
+                    return
+            except LinkError as exc:
+                log.warning("pic_first_sweep", error=str(exc))
+            now = self.clock.now()
+            if now >= deadline:
+                log.warning("pic_no_sweep", waited_s=limit_s)
+                return
+            self.clock.sleep_until(min(deadline, now + 0.1))
+
+    def _configure_cb405(self) -> None:
+        assert self.cb405 is not None
+        b = self.config.boards.cb405
+        self.cb405.configure(b.watchdog_ms, round(self.max_accel_m_s2 * 1000.0), b.joy_deadband_permille)
+
+    def _configure_pic(self) -> None:
+        assert self.pic is not None
+        max_range_mm = round(max(s.max_range for s in self.chair.sensors) * 1000.0)
+        mask = (1 << len(self.chair.sensors)) - 1
+        self.pic.configure(mask, min(max(max_range_mm, 430), 11000))
+
+    def _board_stop(self) -> None:
+        """Zero setpoints, then MODE = STOP (both tried; errors logged, not raised)."""
+        if self.cb405 is None:
+            return
+        try:
+            self._send_command(0.0, 0.0)
+        except LinkError as exc:
+            log.warning("stop_command_failed", error=str(exc))
+        try:
+            self.cb405.set_mode(Mode.STOP)
+        except LinkError as exc:
+            log.warning("stop_mode_failed", error=str(exc))
+
+    def _send_command(self, left_m_s: float, right_m_s: float) -> None:
+        assert self.cb405 is not None
+        self.seq = (self.seq + 1) & 0xFFFF
+        self.cb405.send_command(left_m_s, right_m_s, self.seq)
+        self.last_cmd = (left_m_s, right_m_s)
+        self.commands_sent += 1
+
+    # ------------------------------------------------------------------ requests
+    def handle(self, request: Any) -> dict[str, Any]:
+        """The control socket's handler (thread-safe): a request model; a refusal raises Refused."""
+        from wheelchaird.control import Refused
+
+        args = {k: v for k, v in request.model_dump().items() if k != "cmd"}
+        reply = self.submit(str(request.cmd), **args)
+        if not reply.get("ok", False):
+            raise Refused(str(reply.get("error", "refused")))
+        return reply
+
+    def submit(self, cmd: str, **args: Any) -> dict[str, Any]:
+        """Run a control request on the cycle thread (at once if called from it); returns the reply."""
+        if cmd == "status":
+            return self.status()
+        item = Request(cmd, args)
+        if not self._loop_running or threading.get_ident() == self._cycle_thread:
+            self._execute(item)
+        else:
+            self._requests.put(item)
+            self._wake.set()
+            if not item.done.wait(REQUEST_TIMEOUT_S):
+                return _refuse("the daemon is busy: request not executed")
+        assert item.reply is not None
+        return item.reply
+
+    def _drain_requests(self) -> None:
+        while True:
+            try:
+                item = self._requests.get_nowait()
+            except queue.Empty:
+                return
+            self._execute(item)
+
+    def _execute(self, item: Request) -> None:
+        try:
+            reply = self._dispatch(item.cmd, item.args)
+        except Exception as exc:  # a request must never kill the cycle
+            log.exception("control_handler_error", cmd=item.cmd)
+            reply = _refuse(f"{type(exc).__name__}: {exc}")
+        item.reply = reply
+        item.done.set()
+        self._publish(self.last_record)
+
+    def _dispatch(self, cmd: str, args: dict[str, Any]) -> dict[str, Any]:
+        if cmd == "pose":
+            return self.set_pose(float(args["x"]), float(args["y"]), float(args["theta"]))
+        if cmd == "goto":
+            return self.goto(float(args["x"]), float(args["y"]))
+        if cmd == "stop":
+            return self.stop()
+        if cmd == "manual":
+            return self.manual()
+        if cmd == "resume":
+            return self.resume()
+        return _refuse(f"unknown cmd {cmd!r}")
+
+    def set_pose(self, x: float, y: float, theta: float) -> dict[str, Any]:
+        """Where the chair stands now: the EKF and the odometry restart from it (with P0)."""
+        if not all(math.isfinite(v) for v in (x, y, theta)):
+            return _refuse("pose must be finite")
+        if not self.building.contains_free(x, y, 0.0):
+            return _refuse(f"pose ({x:.2f}, {y:.2f}) is outside the map or inside a known obstacle")
+        if self.last_cb405 is None:
+            return _refuse("the CB405 has not been read yet")
+        c = self.last_cb405
+        self.odometry.reset((x, y, theta), c.enc_left, c.enc_right, c.tick_ms)
+        self.odom_pose = np.array([x, y, theta])
+        self.localiser.reset((x, y, theta))
+        self.memory.reset()  # its frame is the odometry's, which just jumped
+        self.pose_known = True
+        log.info("pose_set", x=x, y=y, theta=theta)
+        return {"ok": True, "pose": [x, y, theta]}
+
+    def goto(self, x: float, y: float) -> dict[str, Any]:
+        """Drive to (x, y): refused outside the map, inside an obstacle, or without a pose."""
+        clearance = self.chair.footprint.width / 2.0
+        if not self.building.contains_free(x, y, clearance):
+            log.info("goal_refused", x=x, y=y, reason="not free")
+            return _refuse(
+                f"goal ({x:.2f}, {y:.2f}) is outside the map or within {clearance:.2f} m of a wall or obstacle"
+            )
+        if not self.pose_known:
+            return _refuse("no pose yet: send `pose X Y THETA` first")
+        was_driving = self.modes.driving
+        ok, why = self.modes.request_goto(x, y)
+        if not ok:
+            return _refuse(why)
+        log.info("goal_set", x=x, y=y)
+        if not was_driving:
+            self._enter_driving()
+        return {"ok": True, "mode": self.modes.mode, "goal": [x, y]}
+
+    def stop(self, reason: str = "user stop") -> dict[str, Any]:
+        """Stop at once: zero command and MODE = STOP (refused only while the joystick drives)."""
+        ok, why = self.modes.request_stop(reason)
+        if not ok:
+            return _refuse(why)
+        self._leave_driving()
+        return {"ok": True, "mode": self.modes.mode}
+
+    def manual(self) -> dict[str, Any]:
+        """Hand the chair to the joystick: MODE = MANUAL."""
+        ok, why = self.modes.request_manual()
+        if not ok:
+            return _refuse(why)
+        self.governor.reset()
+        if self.cb405 is not None:
+            try:
+                self._send_command(0.0, 0.0)
+                self.cb405.set_mode(Mode.MANUAL)
+            except LinkError as exc:
+                log.warning("manual_mode_failed", error=str(exc))
+        return {"ok": True, "mode": self.modes.mode}
+
+    def resume(self) -> dict[str, Any]:
+        """Back to automatic after manual, stopped or fault: guarded by fresh board data."""
+        obs = self._fresh_observation()
+        ok, why = self.modes.request_resume(obs)
+        if not ok:
+            return _refuse(why)
+        if self.modes.driving:
+            if not self._enter_driving():
+                return _refuse(f"resume: {self.modes.reason}")
+        else:
+            self._leave_driving()
+        log.info("resumed", mode=self.modes.mode)
+        return {"ok": True, "mode": self.modes.mode}
+
+    def _fresh_observation(self) -> Observation:
+        """Read both boards now and judge them as a cycle would (without counting a cycle)."""
+        cb_in, pic_in = self._poll()
+        faults, _ = self.monitor.check(cb_in, pic_in, driving=False, count_sweep=False)
+        status = cb_in.status if cb_in is not None else Cb405Status(0)
+        if not self.pose_known:
+            faults.append("no pose")
+        return Observation(
+            cb405_read=cb_in is not None,
+            manual_active=bool(status & Cb405Status.MANUAL_ACTIVE),
+            joystick_deflected=bool(status & Cb405Status.JOYSTICK_DEFLECTED),
+            estop=bool(status & Cb405Status.ESTOP),
+            faults=faults,
+        )
+
+    def _enter_driving(self) -> bool:
+        """MODE = AUTO (re-arms a tripped watchdog); the wheels start from rest."""
+        assert self.cb405 is not None
+        self.governor.reset(*self.last_wheel)
+        try:
+            self.cb405.set_mode(Mode.AUTO)
+        except LinkError as exc:
+            self.modes.fail(f"cannot set MODE = AUTO: {exc}")
+            self._leave_driving()
+            return False
+        return True
+
+    def _leave_driving(self) -> None:
+        self.governor.reset()
+        self._board_stop()
+
+    # ------------------------------------------------------------------ the cycle
+    def _poll(self) -> tuple[Cb405Inputs | None, PicInputs | None]:
+        assert self.cb405 is not None and self.pic is not None
+        pairs = []
+        clients = []
+        for name, client in (("cb405", self.cb405), ("pic", self.pic)):
+            if client.link.is_open and name not in self._needs_recheck:
+                pairs.append((client.link, client.inputs_request()))
+                clients.append((name, client))
+        results = transact_all(pairs) if pairs else []
+        out: dict[str, Any] = {"cb405": None, "pic": None}
+        for (name, client), result in zip(clients, results):
+            if isinstance(result, LinkError):
+                continue
+            try:
+                out[name] = client.decode_inputs(result)
+            except Exception as exc:  # a reply that decodes to nonsense is a failed transaction
+                log.warning("bad_inputs", board=name, error=str(exc))
+        return out["cb405"], out["pic"]
+
+    def _recover(self) -> None:
+        """Re-open and re-check a board that failed N in a row or was lost (one try a cycle)."""
+        for name, client in (("cb405", self.cb405), ("pic", self.pic)):
+            assert client is not None
+            if not (self.monitor.failed_out(name) or not client.link.is_open or name in self._needs_recheck):
+                continue
+            try:
+                client.link.reopen()
+                identity = client.identify()
+            except LinkError as exc:
+                self._needs_recheck.add(name)
+                log.debug("board_still_lost", board=name, error=str(exc))
+                continue
+            self.identities[name] = identity
+            try:
+                if name == "cb405":
+                    # as at start: zero setpoints, MODE = STOP, then the limits
+                    self._send_command(0.0, 0.0)
+                    self.cb405.set_mode(Mode.STOP)  # type: ignore[union-attr]
+                    self._configure_cb405()
+                else:
+                    self._configure_pic()
+                    self.monitor.reset_sonar()
+            except LinkError as exc:
+                self._needs_recheck.add(name)
+                log.debug("board_reconfigure_failed", board=name, error=str(exc))
+                continue
+            self._needs_recheck.discard(name)
+            self.monitor.failures[name] = 0
+            log.info("board_recovered", board=name)
+
+    def run_cycle(self) -> CycleRecord:
+        """One control period's work (without the wait). Never raises for a fault: it records it."""
+        assert self.timer is not None and self.cb405 is not None
+        k = self.timer.k
+        t_start = self.clock.now()
+        self._drain_requests()
+        try:
+            record = self._cycle(k, t_start)
+        except Exception as exc:  # never a dead loop: zero, fault, carry on
+            log.exception("cycle_error", k=k)
+            self.modes.fail(f"cycle raised {type(exc).__name__}: {exc}")
+            self.governor.reset()
+            try:
+                self._send_command(0.0, 0.0)
+            except Exception:
+                pass
+            record = self._record(k, t_start, None, None, 0.0)
+        self._publish(record)
+        if self.telemetry is not None:
+            self.telemetry.cycle(record.telemetry())
+        if self.on_cycle is not None:
+            self.on_cycle(record)
+        return record
+
+    def _cycle(self, k: int, t_start: float) -> CycleRecord:
+        self._recover()
+        cb_in, pic_in = self._poll()
+        cpu0 = self.cpu_clock()
+        self.monitor.link_result("cb405", cb_in is not None)
+        self.monitor.link_result("pic", pic_in is not None)
+        if cb_in is not None:
+            self.last_cb405 = cb_in
+        ranges = self.last_ranges
+        if pic_in is not None:
+            self.last_pic = pic_in
+            ranges = []
+            for raw in pic_in.ranges_mm[: len(self.chair.sensors)]:
+                value = range_m(raw)
+                ranges.append(None if value is SENSOR_MISSING else value)  # type: ignore[arg-type]
+            self.last_ranges = ranges
+        faults, degraded = self.monitor.check(cb_in, pic_in, driving=self.modes.driving)
+        if cb_in is not None and self.modes.driving and cb_in.mode_active != Mode.AUTO and not (
+            cb_in.status & Cb405Status.MANUAL_ACTIVE
+        ):
+            faults.append(f"cb405 left AUTO by itself (MODE_ACTIVE {cb_in.mode_active.name})")
+        # odometry and the EKF
+        if cb_in is not None:
+            step = self.odometry.update(cb_in.enc_left, cb_in.enc_right, cb_in.tick_ms)
+            self.last_wheel = [step.v_left_m_s, step.v_right_m_s]
+            if self.pose_known:
+                self.odom_pose = np.asarray(step.pose, dtype=float)
+                if step.valid:
+                    self.localiser.predict(step.v_left_m_s, step.v_right_m_s, step.dt_s)
+        if self.pose_known and pic_in is not None:
+            self.localiser.update(list(ranges))
+        odom_now = tuple(float(v) for v in self.odometry.pose)
+        if pic_in is not None:
+            self.memory.update(self.clock.now(), odom_now, ranges)
+        pose = self.localiser.pose if self.pose_known else None
+        cov = self.localiser.cov if self.pose_known else None
+        if pose is not None and not (np.all(np.isfinite(pose)) and cov is not None and np.all(np.isfinite(cov))):
+            faults.append("non-finite pose estimate")
+        distance = math.inf
+        phi = 0.0
+        goal = self.modes.goal
+        if goal is not None and pose is not None and np.all(np.isfinite(pose)):
+            distance, phi = goal_polar((float(pose[0]), float(pose[1]), float(pose[2])), goal)
+        status = cb_in.status if cb_in is not None else Cb405Status(0)
+        # what the switch and the avoidance see: the live ranges, or nearer remembered echoes
+        remembered = self.memory.sector_ranges(odom_now, self.avoid_sensors)
+        avoid_ranges = [_nearer(ranges[i], m) for i, m in zip(self.avoid_sensors, remembered)]
+        obs = Observation(
+            cb405_read=cb_in is not None,
+            cb405_failed_out=self.monitor.failed_out("cb405"),
+            manual_active=bool(status & Cb405Status.MANUAL_ACTIVE),
+            joystick_deflected=bool(status & Cb405Status.JOYSTICK_DEFLECTED),
+            estop=bool(status & Cb405Status.ESTOP),
+            faults=faults,
+            distances_m=[math.inf if r is None else r for r in avoid_ranges],
+            arrived=self.seek.arrived(distance),
+            degraded=degraded or pose is None,
+        )
+        before = self.modes.mode
+        decision = self.modes.observe(obs)
+        if decision.mode != before:
+            log.info("mode_changed", old=before, new=decision.mode, reason=decision.reason)
+            if decision.mode == "arrived" and goal is not None:
+                log.info("arrived", x=goal[0], y=goal[1], distance_m=distance)
+            if decision.mode == "fault":
+                log.warning("fault", reason=decision.reason)
+        # controller and governor
+        wish = (0.0, 0.0)
+        if decision.drive:
+            if decision.mode == "seek":
+                wish = self.seek.command(distance, phi)
+            else:
+                wish = self.avoid.command(*avoid_ranges)
+        governed = None
+        if decision.drive:
+            known = [self.memory.points_body(odom_now)]
+            if pose is not None:
+                known.append(self._walls_near(pose))
+            result = self.governor.apply(wish[0], wish[1], ranges, np.concatenate(known))
+            command = (result.left_m_s, result.right_m_s)
+            governed = result.reason
+        else:
+            self.governor.reset()
+            command = (0.0, 0.0)
+        compute_ms = (self.cpu_clock() - cpu0) * 1000.0
+        # the wire
+        sent: tuple[float, float] | None = None
+        if decision.mode != "manual" and cb_in is not None:
+            if before in DRIVING and decision.mode not in DRIVING:
+                self._leave_driving()  # zero + MODE = STOP
+                sent = (0.0, 0.0)
+            else:
+                try:
+                    self._send_command(*command)
+                    sent = command
+                except LinkError as exc:
+                    self.monitor.link_result("cb405", False)
+                    log.warning("command_failed", error=str(exc))
+        elif decision.mode == "manual" and before != "manual":
+            self.governor.reset()
+        latency_ms = (self.clock.now() - t_start) * 1000.0 if sent is not None else None
+        self.odom_pose = self.odom_pose if self.pose_known else None
+        rec = self._record(k, t_start, pose, cov, compute_ms)
+        rec.cmd = list(sent) if sent is not None else None
+        rec.latency_ms = latency_ms
+        rec.governor = governed
+        if self.notifier is not None and not faults and not degraded and decision.mode != "fault":
+            self.notifier.watchdog()
+        return rec
+
+    def _walls_near(self, pose: np.ndarray, radius_m: float = 2.0) -> np.ndarray:
+        """The map's walls near the estimated pose, as points in the body frame."""
+        pts = self.wall_points
+        if not len(pts):
+            return np.zeros((0, 2))
+        near = np.hypot(pts[:, 0] - pose[0], pts[:, 1] - pose[1]) < radius_m
+        return EchoMemory._to_body(tuple(float(v) for v in pose), pts[near])
+
+    def _record(self, k: int, t: float, pose: Any, cov: Any, compute_ms: float) -> CycleRecord:
+        goal = self.modes.goal
+        return CycleRecord(
+            k=k, t=t, mode=self.modes.mode, reason=self.modes.reason,
+            pose=None if pose is None else [float(v) for v in pose],
+            cov=None if cov is None else [[float(v) for v in row] for row in cov],
+            odom=None if self.odom_pose is None else [float(v) for v in self.odom_pose],
+            truth=None if self.truth is None else [float(v) for v in self.truth()],
+            ranges=list(self.last_ranges), wheel=list(self.last_wheel), cmd=None,
+            goal=None if goal is None else [goal[0], goal[1]], compute_ms=compute_ms, latency_ms=None,
+        )
+
+    def _publish(self, record: CycleRecord | None) -> None:
+        snap: dict[str, Any] = {"ok": True, **self.modes.snapshot()}
+        if record is not None:
+            snap.update(t=record.t, k=record.k, pose=record.pose, cov=record.cov, odom=record.odom)
+            goal = self.modes.goal
+            if goal is not None and record.pose is not None:
+                snap["distance_to_goal"] = math.hypot(goal[0] - record.pose[0], goal[1] - record.pose[1])
+        boards = {}
+        for name, client in (("cb405", self.cb405), ("pic", self.pic)):
+            if client is not None:
+                boards[name] = {**client.link.summary(), "failures_in_a_row": self.monitor.failures[name]}
+        snap["boards"] = boards
+        if self.timer is not None:
+            snap["overruns"] = self.timer.stats.overruns
+        with self._lock:
+            self._snapshot = snap
+        self.last_record = record if record is not None else self.last_record
+
+    def status(self) -> dict[str, Any]:
+        with self._lock:
+            return dict(self._snapshot)
+
+    # ------------------------------------------------------------------ the loop
+    def request_shutdown(self, signal_name: str = "") -> None:
+        """From a signal handler or another thread: finish the cycle in flight, then stop."""
+        self._stop_requested.set()
+        self._wake.set()
+
+    def run(self, until: Callable[[CycleRecord], bool] | None = None, max_cycles: int | None = None) -> CycleRecord | None:
+        """Cycle until shutdown is requested, `until(record)` holds, or max_cycles ran."""
+        assert self.timer is not None
+        self._cycle_thread = threading.get_ident()
+        self._loop_running = True
+        record: CycleRecord | None = None
+        count = 0
+        try:
+            while not self._stop_requested.is_set():
+                record = self.run_cycle()
+                count += 1
+                if until is not None and until(record):
+                    break
+                if max_cycles is not None and count >= max_cycles:
+                    break
+                k, skipped = self.timer.advance(self.clock.now())
+                if skipped:
+                    log.warning("cycle_overrun", k=k, skipped=skipped, overruns=self.timer.stats.overruns)
+                while not self._stop_requested.is_set():
+                    woken = wait_until(self.clock, self.timer.deadline(), self._wake)
+                    if not woken:
+                        break
+                    self._wake.clear()
+                    self._drain_requests()
+        finally:
+            self._drain_requests()
+            self._loop_running = False
+        return record
+
+    def shutdown(self) -> None:
+        """Zero command, MODE = STOP, ports closed. Idempotent."""
+        if self.shutdown_done:
+            return
+        self.shutdown_done = True
+        if self.notifier is not None:
+            self.notifier.stopping("stopping")
+        self._drain_requests()
+        self._board_stop()
+        self.close_ports()
+        log.info("stopped", mode=self.modes.mode)
+
+    def close_ports(self) -> None:
+        for client in (self.cb405, self.pic):
+            if client is not None:
+                client.link.close()
+
+
+def _sample_walls(segments: np.ndarray, step_m: float) -> np.ndarray:
+    """Points every `step_m` along every wall and polygon edge of the map (world frame)."""
+    out = []
+    for x1, y1, x2, y2 in np.asarray(segments, dtype=float).reshape(-1, 4):
+        n = max(1, int(math.ceil(math.hypot(x2 - x1, y2 - y1) / step_m)))
+        u = np.linspace(0.0, 1.0, n + 1)
+        out.append(np.stack([x1 + u * (x2 - x1), y1 + u * (y2 - y1)], axis=-1))
+    return np.concatenate(out) if out else np.zeros((0, 2))
+
+
+def _nearer(a: float | None, b: float | None) -> float | None:
+    if a is None:
+        return b
+    if b is None:
+        return a
+    return min(a, b)
+
+
+def _refuse(reason: str) -> dict[str, Any]:
+    return {"ok": False, "error": reason}
