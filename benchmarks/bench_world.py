@@ -3,7 +3,9 @@
 Run: .venv/bin/python benchmarks/bench_world.py [--periods N]
 Map: config/maps/cluttered-hall.toml (the paper's Fig. 12, 65 surfaces).
 Physics is stepped as the emulator loop steps it while the CB405 ramps:
-20 ms steps at the mean wheel speed of each step. Prints p50 / p99 in µs.
+20 ms steps at the mean wheel speed of each step. Prints p50 / p99 in µs
+(wall time; the period also in thread CPU time, which a loaded machine
+disturbs less).
 """
 
 from __future__ import annotations
@@ -38,7 +40,7 @@ def main() -> None:
     world = World.from_scenario(scenario, chair)
     print(f"map {scenario.map.name}: {world.surfaces.count} surfaces, {len(world.surfaces.edge_points)} edge points")
 
-    physics, sweep, period, ranging, clearance = [], [], [], [], []
+    physics, sweep, period, ranging, clearance, cpu = [], [], [], [], [], []
     for k in range(args.periods):
         # A gentle weave so the chair turns, ramps and stays in the hall.
         phase = 2 * math.pi * (k % 40) / 40
@@ -46,6 +48,7 @@ def main() -> None:
         if k % 40 == 0:
             world.place(Pose(-5.0, -5.0, 0.8))  # back to the start: 40 s of weaving stays clear
         start = world.chair.wheel_m_s
+        c0 = time.thread_time()
         t0 = time.perf_counter()
         for i in range(50):
             a, b = i / 50, (i + 1) / 50
@@ -57,6 +60,7 @@ def main() -> None:
             world.sonar_range(channel, 3.0)
             ranging.append(time.perf_counter() - r0)
         t2 = time.perf_counter()
+        cpu.append(time.thread_time() - c0)
         footprint_clearance(world.surfaces, world.footprint, world.pose)
         t3 = time.perf_counter()
         physics.append(t1 - t0)
@@ -69,6 +73,7 @@ def main() -> None:
     print(f"sweep of 4 sonars        : {percentiles(sweep)}")
     print(f"exact footprint clearance: {percentiles(clearance)}")
     print(f"control period (1 s)     : {percentiles(period)}")
+    print(f"  same, CPU time (thread): {percentiles(cpu)}  (less disturbed by a busy machine)")
     per_s = statistics.median(physics) + 15 * statistics.median(ranging)
     print(f"with the PIC's real rate (15 rangings/s): {per_s * 1e6:.0f} µs per simulated second")
     print(f"collision latched: {world.collided}")

@@ -333,6 +333,11 @@ class Footprint:
     half_width: float
 
     @property
+    def half_diagonal(self) -> float:
+        """Half the rectangle's diagonal: no point of it is farther than this from every corner."""
+        return 0.5 * math.hypot(self.front + self.back, 2.0 * self.half_width)
+
+    @property
     def reach(self) -> float:
         """Distance from the body origin to the farthest corner: bounds any point's motion per radian."""
         return math.hypot(max(self.front, self.back), self.half_width)
@@ -383,24 +388,27 @@ def footprint_clearance(surfaces: Surfaces, fp: Footprint, pose: tuple[float, fl
     """(distance from the footprint at `pose` to the nearest surface, its name); 0 when touching."""
     best = math.inf
     name = ""
-    seg = surfaces.segments
-    if len(seg):
-        x1, y1 = _to_body(seg[:, 0], seg[:, 1], pose)
-        x2, y2 = _to_body(seg[:, 2], seg[:, 3], pose)
-        hit = _segments_hit_box(x1, y1, x2, y2, fp)
-        if hit.any():
-            return 0.0, surfaces.segment_names[int(np.argmax(hit))]
+    n = len(surfaces.segments)
+    if n:
+        x1, y1 = _to_body(surfaces.x1[:n], surfaces.y1[:n], pose)
+        x2, y2 = _to_body(surfaces.x2[:n], surfaces.y2[:n], pose)
         ends = np.minimum(_box_distance(x1, y1, fp), _box_distance(x2, y2, fp))
-        # The box's corners against each segment.
+        # The box's corners against each segment (the length is the world frame's).
         cx = np.array([fp.front, fp.front, -fp.back, -fp.back])[:, None]
         cy = np.array([fp.half_width, -fp.half_width, fp.half_width, -fp.half_width])[:, None]
         dx, dy = x2 - x1, y2 - y1
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t = np.clip(((cx - x1) * dx + (cy - y1) * dy) / (dx * dx + dy * dy), 0.0, 1.0)
+        t = ((cx - x1) * dx + (cy - y1) * dy) * -surfaces.neg_inv_length2[:n]
+        t = np.minimum(np.maximum(t, 0.0), 1.0)
         corners = np.hypot(x1 + t * dx - cx, y1 + t * dy - cy).min(axis=0)
         d = np.minimum(ends, corners)
-        i = int(np.argmin(d))
+        i = int(d.argmin())
         best, name = float(d[i]), surfaces.segment_names[i]
+        # Every point of the box is within half a diagonal of a corner, so a
+        # segment crossing it passes that close to one: only then clip.
+        if best <= fp.half_diagonal:
+            hit = _segments_hit_box(x1, y1, x2, y2, fp)
+            if hit.any():
+                return 0.0, surfaces.segment_names[int(np.argmax(hit))]
     circ = surfaces.circles
     if len(circ):
         bx, by = _to_body(circ[:, 0], circ[:, 1], pose)
