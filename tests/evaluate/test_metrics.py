@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -116,3 +117,17 @@ def test_bad_telemetry_names_the_file(tmp_path: Path) -> None:
     path.write_text('{"type": "start", "version": 1, "period": 1.0}\n')
     with pytest.raises(ValueError, match="bad.jsonl.*footprint"):
         metrics_from_file(path)
+
+
+def test_metrics_command_prints_the_table_and_json(tmp_path: Path, big_room: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from wheelchaird.evaluate.cli import main
+
+    path = write_telemetry(tmp_path / "run.jsonl", straight(-5.0, 0.0, 5.0, 0.0, 11), scenario=str(big_room))
+    assert main(["metrics", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "arrived" in out and "10.00" in out  # the result and the length, in the per-run table
+    assert main(["metrics", "--json", str(path)]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert rows[0]["path_length_m"] == pytest.approx(10.0) and rows[0]["result"] == "arrived"
+    assert main(["metrics", str(tmp_path / "nowhere.jsonl")]) == 2
+    assert "nowhere.jsonl" in capsys.readouterr().err

@@ -106,7 +106,10 @@ def _mode_coloured_path(ax: Any, xy: np.ndarray, modes: list[str]) -> None:
     segments = np.stack([xy[:-1, :2], xy[1:, :2]], axis=1)
     ok = np.all(np.isfinite(segments.reshape(len(segments), -1)), axis=1)
     colours = [MODE_COLOURS.get(m, "black") for m in modes[1:]]
-    ax.add_collection(LineCollection(segments[ok], colors=np.array(colours, dtype=object)[ok].tolist(), lw=2.5, zorder=4))
+    # On top: where the EKF path departs from the truth is what the eye should find.
+    ax.add_collection(
+        LineCollection(segments[ok], colors=np.array(colours, dtype=object)[ok].tolist(), lw=2.5, alpha=0.85, zorder=6)
+    )
     for mode in dict.fromkeys(modes):
         ax.plot([], [], color=MODE_COLOURS.get(mode, "black"), lw=2.5, label=f"true path: {mode}")
 
@@ -145,7 +148,7 @@ def plot_run(trace: Trace, scene: Scene | None, out: str | os.PathLike[str], *, 
         _mode_coloured_path(ax, trace.truth, trace.modes)
     if trace.odom is not None:
         ax.plot(trace.odom[:, 0], trace.odom[:, 1], color="#d62728", ls="--", lw=1.2, label="odometry", zorder=5)
-    ax.plot(trace.pose[:, 0], trace.pose[:, 1], color="#1c7ed6", lw=1.2, label="EKF", zorder=6)
+    ax.plot(trace.pose[:, 0], trace.pose[:, 1], color="#1c7ed6", lw=1.2, label="EKF", zorder=5)
     if trace.cov is not None:
         for k in range(0, n, every):
             if np.all(np.isfinite(trace.cov[k])) and np.all(np.isfinite(trace.pose[k])):
