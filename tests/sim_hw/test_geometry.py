@@ -236,3 +236,19 @@ def test_corners_behind_a_silent_wall_are_not_heard_through_it() -> None:
     alone = cone_echo(build_surfaces(sides), 0.0, 0.0, 0.0, HALF, 3.0, SPEC)
     assert alone is not None and alone.range_m == pytest.approx(2.2) and alone.incidence_rad == 0.0
     assert cone_echo(build_surfaces([(a, b, "glancing"), *sides]), 0.0, 0.0, 0.0, HALF, 3.0, SPEC) is None
+
+
+@pytest.mark.parametrize(
+    "segment",
+    [
+        ((-3.0, 0.0), (3.0, 0.0)),  # along the chair's axis, ends far outside
+        ((0.25, -3.0), (0.25, 3.0)),  # across it, through the middle of its length
+        ((-2.0, -2.2), (2.2, 2.0)),  # diagonally
+        ((0.79, -3.0), (0.79, 3.0)),  # just inside the front edge
+    ],
+)
+def test_a_segment_crossing_the_footprint_with_both_ends_outside_is_a_contact(segment: tuple) -> None:
+    surfaces = build_surfaces([(segment[0], segment[1], "rail")])
+    assert footprint_contact(surfaces, FP, (0.0, 0.0, 0.0)) == "rail"
+    # Moved clear, the same segment is not.
+    assert footprint_contact(surfaces, FP, (0.0, 10.0, 0.0)) is None
