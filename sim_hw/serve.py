@@ -3,8 +3,11 @@
 Any Modbus RTU master (the daemon, a third-party tool) opens the symlinked
 pty as it would open /dev/ttyUSB0. A pty carries no parity and no wire time,
 so the line's timing is modelled here (19200 baud, 8N1 by default) and bytes
-are handed to the pty as they arrive on the emulated line. One select loop,
-no threads; SIGINT/SIGTERM end it and the links are removed.
+are handed to the pty as they arrive on the emulated line. An `unplug` makes
+the device vanish as a USB adapter does: the pty is closed (an open master
+gets an error) and the link removed; when it is plugged back, a new pty
+appears at the same path. One select loop, no threads; SIGINT/SIGTERM end it
+and the links are removed.
 """
 
 from __future__ import annotations
@@ -30,23 +33,45 @@ _MAX_IDLE_S = 0.02
 class _Pty:
     board: str
     link: Path
-    master_fd: int
-    slave_fd: int
+    master_fd: int = -1
+    slave_fd: int = -1
+
+    @property
+    def present(self) -> bool:
+        return self.master_fd >= 0
 
 
-def _open_pty(board: str, link: Path) -> _Pty:
+def _check_link(link: Path) -> None:
+    if link.exists() and not link.is_symlink():
+        raise FileExistsError(f"serve: {link} exists and is not a symlink; not replacing it")
+
+
+def _plug(pty: _Pty) -> None:
+    """Make the device appear: a new pty in raw mode, symlinked at the board's path."""
     master_fd, slave_fd = os.openpty()
     tty.setraw(slave_fd, termios.TCSANOW)  # no echo, no line discipline: bytes as they are
     os.set_blocking(master_fd, False)
-    if link.is_symlink() or link.exists():
-        if not link.is_symlink():
-            os.close(master_fd)
-            os.close(slave_fd)
-            raise FileExistsError(f"serve: {link} exists and is not a symlink; not replacing it")
-        link.unlink()
-    link.parent.mkdir(parents=True, exist_ok=True)
-    link.symlink_to(os.ttyname(slave_fd))
-    return _Pty(board, link, master_fd, slave_fd)
+    pty.master_fd, pty.slave_fd = master_fd, slave_fd
+    if pty.link.is_symlink():
+        pty.link.unlink()
+    pty.link.parent.mkdir(parents=True, exist_ok=True)
+    pty.link.symlink_to(os.ttyname(slave_fd))
+
+
+def _unplug(pty: _Pty) -> None:
+    """Make the device vanish: the link goes, the pty closes (an open master sees EIO / hangup)."""
+    try:
+        if pty.link.is_symlink():
+            pty.link.unlink()
+    except OSError:
+        pass
+    for fd in (pty.master_fd, pty.slave_fd):
+        if fd >= 0:
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+    pty.master_fd = pty.slave_fd = -1
 
 
 class PtyServer:
@@ -56,10 +81,12 @@ class PtyServer:
         if not emulator.clock.realtime:
             raise ValueError("serve: the emulator must run on a RealtimeClock")
         self.emulator = emulator
-        self.ptys: list[_Pty] = []
+        self.ptys = [_Pty(board, Path(link)) for board, link in links.items()]
+        for pty in self.ptys:
+            _check_link(pty.link)
         try:
-            for board, link in links.items():
-                self.ptys.append(_open_pty(board, Path(link)))
+            for pty in self.ptys:
+                _plug(pty)
         except BaseException:
             self.close()
             raise
@@ -71,22 +98,21 @@ class PtyServer:
     def close(self) -> None:
         """Remove the links and close the ptys (idempotent)."""
         for pty in self.ptys:
-            try:
-                if pty.link.is_symlink():
-                    pty.link.unlink()
-            except OSError:
-                pass
-            for fd in (pty.master_fd, pty.slave_fd):
-                try:
-                    os.close(fd)
-                except OSError:
-                    pass
-        self.ptys.clear()
+            _unplug(pty)
+
+    def _follow_the_cables(self) -> None:
+        t = self.emulator.now()
+        for pty in self.ptys:
+            out = self.emulator.line(pty.board).unplugged(t)
+            if out and pty.present:
+                _unplug(pty)
+            elif not out and not pty.present:
+                _plug(pty)
 
     def _flush_replies(self) -> None:
         for pty in self.ptys:
             line = self.emulator.line(pty.board)
-            if line.in_waiting:
+            if line.in_waiting and pty.present:
                 data = line.master_read(line.in_waiting)
                 try:
                     os.write(pty.master_fd, data)
@@ -105,8 +131,9 @@ class PtyServer:
     def run_once(self) -> None:
         """One pass: catch up with the wall clock, hand over replies, wait for requests or the next event."""
         self.emulator.sync()
+        self._follow_the_cables()
         self._flush_replies()
-        fds = {pty.master_fd: pty for pty in self.ptys}
+        fds = {pty.master_fd: pty for pty in self.ptys if pty.present}
         ready, _, _ = select.select(list(fds), [], [], self._wait_s())
         for fd in ready:
             try:
@@ -119,7 +146,7 @@ class PtyServer:
                 try:
                     self.emulator.port_write(fds[fd].board, data)
                 except serial.SerialException:
-                    pass  # unplugged: the bytes go nowhere
+                    pass  # unplugged this very instant: the bytes go nowhere
         self.emulator.sync()
         self._flush_replies()
 
@@ -134,7 +161,7 @@ class PtyServer:
 def serve(emulator: Emulator, links: dict[str, Path]) -> int:
     """Run until SIGINT/SIGTERM; returns the exit status."""
     server = PtyServer(emulator, links)
-    previous = {sig: signal.signal(sig, lambda s, f: server.stop()) for sig in (signal.SIGINT, signal.SIGTERM)}
+    previous = {sig: signal.signal(sig, server.stop) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         server.run()
     finally:

@@ -14,7 +14,7 @@ import serial
 
 from firmware_protocol.frames import decode_response
 from firmware_protocol.registers import CB405_BOARD_ID, PIC_BOARD_ID, read_cb405_inputs_request, read_pic_inputs_request
-from tests.sim_hw.emulated import ROOT
+from tests.sim_hw.emulated import ROOT, write_scenario
 
 
 def _wait_for(paths: list[Path], process: subprocess.Popen[bytes], limit_s: float = 20.0) -> None:
@@ -67,3 +67,44 @@ def test_serve_refuses_to_replace_a_real_file(tmp_path: Path) -> None:
     assert b"not a symlink" in result.stderr
     assert (tmp_path / "cb405").read_text() == "keep me"
     assert not (tmp_path / "pic").is_symlink()
+
+
+def _poll(condition, limit_s: float = 15.0) -> None:  # type: ignore[no-untyped-def]
+    start = time.perf_counter()
+    while not condition():
+        if time.perf_counter() - start > limit_s:
+            raise AssertionError("condition not reached")
+        time.sleep(0.05)
+
+
+def test_an_unplugged_board_vanishes_from_its_path_and_comes_back(tmp_path: Path) -> None:
+    scenario = write_scenario(tmp_path, '[[events]]\nat = 3.0\nkind = "unplug"\nboard = "cb405"\nduration = 2.0\n')
+    cb405_link, pic_link = tmp_path / "cb405", tmp_path / "pic"
+    process = subprocess.Popen(
+        [sys.executable, "-m", "sim_hw.cli", "serve", "--cb405", str(cb405_link), "--pic", str(pic_link),
+         "--scenario", str(scenario)],
+        cwd=ROOT,
+        stderr=subprocess.PIPE,
+    )
+    request = bytes.fromhex("01 04 00 00 00 0E 71 CE")
+    try:
+        _wait_for([cb405_link, pic_link], process)
+        port = serial.Serial(str(cb405_link), baudrate=19200, parity="N", timeout=1.0)
+        port.write(request)
+        assert len(port.read(33)) == 33
+        _poll(lambda: not cb405_link.is_symlink())
+        with pytest.raises(serial.SerialException):
+            port.write(request)
+            port.read(33)
+        port.close()
+        assert pic_link.is_symlink()  # the other board stays
+        _poll(cb405_link.is_symlink)
+        with serial.Serial(str(cb405_link), baudrate=19200, parity="N", timeout=1.0) as port:
+            port.write(request)
+            reply = decode_response(port.read(33), expect=read_cb405_inputs_request())
+            assert reply.values[0] == CB405_BOARD_ID
+    finally:
+        process.send_signal(signal.SIGTERM)
+        code = process.wait(timeout=20)
+    assert code == 0
+    assert not cb405_link.is_symlink() and not pic_link.is_symlink()
