@@ -40,6 +40,10 @@ __all__ = [
 Outcome = Literal["used", "gate", "ambiguous", "glancing", "endpoint", "no_surface", "no_echo", "invalid"]
 
 
+# Added to the range of a segment a sensor cannot see: any real range is far below.
+_HIDDEN = 1e9
+
+
 def chi2_1dof(probability: float) -> float:
     """Quantile of the chi-square distribution with one degree of freedom."""
     z = NormalDist().inv_cdf(0.5 + probability / 2.0)
@@ -246,6 +250,15 @@ class Ekf:
                 ids.append(k)
         self._plane_id = np.array(ids, dtype=int)
         self._seg_len = np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1]) if len(seg) else np.zeros(0)
+        self._seg_list = [tuple(float(v) for v in row) for row in seg]
+        self._seg_len_list = [float(v) for v in self._seg_len]
+        self._plane_id_row = self._plane_id[None, :]
+        self._sensor_idx = np.arange(len(self._mounts))
+        self._p0_c = (seg[:, 0] + 1j * seg[:, 1])[None, :]
+        self._p1_c = (seg[:, 2] + 1j * seg[:, 3])[None, :]
+        self._inv_len2 = 1.0 / np.maximum(self._seg_len, 1e-12) ** 2
+        self._mount_c = np.array([[complex(m[0], m[1])] for m in self._mounts])
+        self._unrot_c = np.array([[complex(math.cos(m[2]), -math.sin(m[2]))] for m in self._mounts])
         self._x = (0.0, 0.0, 0.0)
         self._p = self._diag(params.p0)
 
@@ -387,46 +400,51 @@ class Ekf:
         if len(seg) == 0:
             return [("no_surface", None, None, None)] * n_s
         x, y, th = self._x
-        c, s = math.cos(th), math.sin(th)
-        xb = np.array([[m[0]] for m in self._mounts])
-        yb = np.array([[m[1]] for m in self._mounts])
-        tc = np.array([[m[2]] for m in self._mounts])
-        xi = x + xb * c - yb * s
-        yi = y + xb * s + yb * c
-        hd = th + tc
-        ch, sh = np.cos(hd), np.sin(hd)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ex0, ey0 = seg[:, 0] - xi, seg[:, 1] - yi
-            ex1, ey1 = seg[:, 2] - xi, seg[:, 3] - yi
-            u0, w0 = ex0 * ch + ey0 * sh, ey0 * ch - ex0 * sh
-            u1, w1 = ex1 * ch + ey1 * sh, ey1 * ch - ex1 * sh
-            k = self._tan_half
-            lo = np.zeros_like(u0)
-            hi = np.ones_like(u0)
-            empty = np.zeros(u0.shape, dtype=bool)
-            for g0, g1 in ((k * u0 - w0, k * u1 - w1), (k * u0 + w0, k * u1 + w1)):
-                tcut = g0 / (g0 - g1)
-                empty |= (g0 < 0) & (g1 < 0)
-                lo = np.where((g0 < 0) & (g1 >= 0), np.maximum(lo, tcut), lo)
-                hi = np.where((g0 >= 0) & (g1 < 0), np.minimum(hi, tcut), hi)
-            du, dw = u1 - u0, w1 - w0
-            tf = -(u0 * du + w0 * dw) / (du * du + dw * dw)
-            t = np.minimum(np.maximum(tf, lo), hi)
-            qu, qw = u0 + t * du, w0 + t * dw
-            dist = np.hypot(qu, qw)
-            visible = ~empty & (lo <= hi) & (dist <= self._max_range) & (qu > 0)
-            dist = np.where(visible, dist, np.inf)
+        # Complex arithmetic keeps the numpy call count (its cost here) low:
+        # sensor positions S = X + m_b e^{iθ}; segment ends in each sensor's
+        # frame e = (P - S) e^{-i(θ+θc)}, u = Re e along the beam, w = Im e to the left.
+        rot = complex(math.cos(th), math.sin(th))
+        sens = complex(x, y) + self._mount_c * rot  # (S, 1)
+        back = self._unrot_c * rot.conjugate()  # (S, 1)
+        e0 = (self._p0_c - sens) * back  # (S, N)
+        e1 = (self._p1_c - sens) * back
+        u0, w0, u1, w1 = e0.real, e0.imag, e1.real, e1.imag
+        k = self._tan_half
+        # The part t in [lo, hi] of each segment inside the cone |w| <= k u,
+        # from the two edge constraints g(t) = g0 + t (g1 - g0) >= 0. Written
+        # with masks-as-numbers instead of np.where / errstate: those cost
+        # more than all the arithmetic at this size.
+        ku0, ku1 = k * u0, k * u1
+        la, lb = ku0 - w0, ku1 - w1  # >= 0: right of the left edge ray
+        ra, rb = ku0 + w0, ku1 + w1  # >= 0: left of the right edge ray
+        dl, dr = la - lb, ra - rb
+        tl = la / (dl + (dl == 0.0))  # used only where the signs differ, so dl != 0 there
+        tr = ra / (dr + (dr == 0.0))
+        lo = np.maximum(np.maximum((la < 0.0) * tl, (ra < 0.0) * tr), 0.0)
+        hi = np.minimum(np.minimum(1.0 - (lb < 0.0) * (1.0 - tl), 1.0 - (rb < 0.0) * (1.0 - tr)), 1.0)
+        d = e1 - e0
+        tf = -(u0 * d.real + w0 * d.imag) * self._inv_len2
+        dist = np.abs(e0 + np.minimum(np.maximum(tf, lo), hi) * d)
+        hidden = (np.maximum(la, lb) < 0.0) | (np.maximum(ra, rb) < 0.0) | (lo > hi) | (dist > self._max_range)
+        dist = dist + hidden * _HIDDEN
+        # Nearest surface of each sensor, and the nearest one on any other line.
+        near = dist.argmin(axis=1)
+        r1s = dist[self._sensor_idx, near]
+        same_line = self._plane_id_row == self._plane_id[near][:, None]
+        r2s = (dist + same_line * _HIDDEN).min(axis=1)
+        near_l, r1_l, r2_l = near.tolist(), r1s.tolist(), r2s.tolist()
+        xi = [[v.real] for v in sens[:, 0].tolist()]
+        yi = [[v.imag] for v in sens[:, 0].tolist()]
+        hd = [[th + m[2]] for m in self._mounts]
         out: list[tuple[Outcome, int | None, tuple[float, float, float] | None, float | None]] = []
         margin = self.params.edge_margin_m
         for i in range(n_s):
-            row = dist[i]
-            j = int(np.argmin(row))
-            r1 = float(row[j])
-            if not math.isfinite(r1):
+            j, r1 = near_l[i], r1_l[i]
+            if r1 >= _HIDDEN:
                 out.append(("no_surface", None, None, None))
                 continue
             pn, pr = self._planes[j]
-            sx, sy = float(xi[i, 0]), float(yi[i, 0])
+            sx, sy = xi[i][0], yi[i][0]
             side = pr - sx * math.cos(pn) - sy * math.sin(pn)
             if abs(side) < 1e-9:
                 out.append(("glancing", j, None, r1))
@@ -438,12 +456,12 @@ class Ekf:
                 continue
             # The echo point the plane model predicts: the foot, or the edge ray's hit.
             model, h = range_model(self._x, self._mounts[i], plane, self._half_list[i])
-            ray = float(hd[i, 0]) + (0.0 if beta == 0.0 else math.copysign(self._half_list[i], alpha))
+            ray = hd[i][0] + (0.0 if beta == 0.0 else math.copysign(self._half_list[i], alpha))
             if beta == 0.0:
                 ray = pn if side > 0 else pn + math.pi
             px, py = sx + model * math.cos(ray), sy + model * math.sin(ray)
-            x1, y1, x2, y2 = (float(v) for v in seg[j])
-            length = float(self._seg_len[j])
+            x1, y1, x2, y2 = self._seg_list[j]
+            length = self._seg_len_list[j]
             tp = ((px - x1) * (x2 - x1) + (py - y1) * (y2 - y1)) / (length * length)
             if abs(model - r1) > 1e-6 or tp * length < margin or (1.0 - tp) * length < margin:
                 out.append(("endpoint", j, None, r1))
@@ -451,8 +469,7 @@ class Ekf:
             # Ambiguous when another line's surface is within the margin plus the
             # gate's width of this row's predicted spread: the pose's own
             # uncertainty could make either the nearest.
-            others = np.where(self._plane_id == self._plane_id[j], np.inf, row)
-            if float(others.min()) - r1 < self.params.ambiguity_margin_m + self._gate_sigma * math.sqrt(
+            if r2_l[i] - r1 < self.params.ambiguity_margin_m + self._gate_sigma * math.sqrt(
                 self._innovation_variance(h, self._r[i])
             ):
                 out.append(("ambiguous", j, None, r1))
