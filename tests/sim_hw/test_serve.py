@@ -15,6 +15,9 @@ import serial
 from firmware_protocol.frames import decode_response
 from firmware_protocol.registers import CB405_BOARD_ID, PIC_BOARD_ID, read_cb405_inputs_request, read_pic_inputs_request
 from tests.sim_hw.emulated import ROOT, write_scenario
+from wheelchaird.boards import Cb405Client, PicClient
+from wheelchaird.clock import MonotonicClock
+from wheelchaird.link import BoardLink
 
 
 def _wait_for(paths: list[Path], process: subprocess.Popen[bytes], limit_s: float = 20.0) -> None:
@@ -49,6 +52,13 @@ def test_serve_answers_a_real_master_over_ptys_and_removes_its_links(tmp_path: P
             port.write(bytes.fromhex("11 03 00 6B 00 03 76 87"))
             port.timeout = 0.3
             assert port.read(1) == b""
+        # the daemon's own link and board clients, on the real clock, over the tty
+        clock = MonotonicClock()
+        with BoardLink(str(cb405_link), parity="N", clock=clock, timeout_s=0.5, name="cb405") as link:
+            assert Cb405Client(link).identify().board_id == CB405_BOARD_ID
+        with BoardLink(str(pic_link), parity="N", clock=clock, timeout_s=0.5, name="pic") as link:
+            assert PicClient(link).read_inputs().sensor_count == 4
+            assert link.counters.timeouts == 0
     finally:
         process.send_signal(signal.SIGTERM)
         code = process.wait(timeout=20)
