@@ -545,7 +545,11 @@ class Daemon:
             record = self._record(k, t_start, None, None, 0.0)
         self._publish(record)
         if self.telemetry is not None:
-            self.telemetry.cycle(record.telemetry())
+            try:
+                self.telemetry.cycle(record.telemetry())
+            except (OSError, ValueError, RuntimeError) as exc:  # a full disk must not stop the chair's safety
+                log.error("telemetry_failed", error=str(exc))
+                self.telemetry = None
         if self.on_cycle is not None:
             self.on_cycle(record)
         return record

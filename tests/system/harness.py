@@ -1,0 +1,61 @@
+"""Shared set-up of the whole-stack tests: the shipped config, scenarios written on the fly, stepping."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from wheelchaird.config import DEFAULT_CONFIG, DaemonConfig, load_config
+from wheelchaird.daemon import CycleRecord
+from wheelchaird.emulate import EmulatedRun
+
+ROOT = Path(__file__).resolve().parents[2]
+SCENARIOS = ROOT / "config" / "scenarios"
+MAPS = ROOT / "config" / "maps"
+
+
+def config(**faults: Any) -> DaemonConfig:
+    cfg = load_config(DEFAULT_CONFIG)
+    if faults:
+        cfg = cfg.model_copy(update={"faults": cfg.faults.model_copy(update=faults)})
+    return cfg
+
+
+def bench_scenario(tmp_path: Path, events: str = "", *, time_limit: float = 120.0, name: str = "bench") -> Path:
+    """The open room, 3 m straight ahead, with the given [[events]] TOML appended."""
+    text = f"""
+name = "{name}"
+map = "{MAPS / 'open-room.toml'}"
+start = {{ x = 0.0, y = 0.0, theta = 0.0 }}
+goal = {{ x = 3.0, y = 0.0 }}
+time_limit = {time_limit}
+seed = 7
+[noise]
+sonar_sigma = 0.005
+{events}
+"""
+    path = tmp_path / f"{name}.toml"
+    path.write_text(text)
+    return path
+
+
+def start(scenario: Path, cfg: DaemonConfig | None = None, goto: bool = True, **kw: Any) -> EmulatedRun:
+    run = EmulatedRun(cfg or config(), scenario, fast=True, **kw)
+    run.begin(goto=goto)
+    return run
+
+
+def cycles(run: EmulatedRun, n: int) -> list[CycleRecord]:
+    """n more cycles, each on its deadline."""
+    records: list[CycleRecord] = []
+    daemon = run.daemon
+    assert daemon.timer is not None
+    for _ in range(n):
+        daemon.clock.sleep_until(daemon.timer.deadline())
+        records.append(daemon.run_cycle())
+        daemon.timer.advance(daemon.clock.now())
+    return records
+
+
+def moved_m(a: tuple[float, float, float], b: tuple[float, float, float]) -> float:
+    return ((a[0] - b[0]) ** 2 + (a[1] - b[1]) ** 2) ** 0.5

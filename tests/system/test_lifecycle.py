@@ -1,0 +1,182 @@
+"""Whole stack: start checks, bad configs opening nothing, stop at once, shutdown leaving the CB405 stopped."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
+import pytest
+
+from firmware_protocol.registers import Mode
+from sim_hw.emulator import Emulator
+from tests.system.harness import ROOT, bench_scenario, cycles, start
+from wheelchaird import cli
+from wheelchaird.config import DEFAULT_CONFIG
+
+
+def test_shutdown_leaves_the_cb405_stopped_with_zero_setpoints(tmp_path: Path) -> None:
+    run = start(bench_scenario(tmp_path))
+    try:
+        cycles(run, 4)
+        cb405 = run.emulator.cb405
+        assert cb405.mode == Mode.AUTO and cb405.holding("CMD_LEFT") > 100
+        run.daemon.request_shutdown("SIGTERM")
+        run.daemon.shutdown()
+        assert cb405.mode == Mode.STOP
+        assert (cb405.holding("CMD_LEFT"), cb405.holding("CMD_RIGHT")) == (0, 0)
+        assert not run.daemon.cb405.link.is_open and not run.daemon.pic.link.is_open
+        run.emulator.advance_to(run.emulator.now() + 2.0)
+        assert cb405.wheel_output() == (0.0, 0.0)
+    finally:
+        run.finish()
+
+
+def test_start_puts_the_cb405_in_stop_and_configures_it(tmp_path: Path) -> None:
+    run = start(bench_scenario(tmp_path), goto=False)
+    try:
+        cb405 = run.emulator.cb405
+        assert cb405.mode == Mode.STOP
+        assert cb405.holding("WATCHDOG_MS") == 1500
+        assert cb405.holding("ACCEL_LIMIT") == 250
+        assert run.daemon.identities["cb405"].board_id == 0xCB05
+        assert run.daemon.identities["pic"].board_id == 0x0877
+        records = cycles(run, 3)
+        assert all(r.mode == "idle" and r.cmd == [0.0, 0.0] for r in records)
+        assert [r.k for r in records] == [0, 1, 2]
+    finally:
+        run.finish()
+
+
+def test_command_sequence_increments(tmp_path: Path) -> None:
+    run = start(bench_scenario(tmp_path))
+    try:
+        seqs = []
+        for _ in range(3):
+            cycles(run, 1)
+            seqs.append(run.emulator.cb405.holding("CMD_SEQ"))
+        assert seqs[1] == seqs[0] + 1 and seqs[2] == seqs[1] + 1
+    finally:
+        run.finish()
+
+
+def test_stop_request_acts_before_the_next_deadline(tmp_path: Path) -> None:
+    run = start(bench_scenario(tmp_path))
+    daemon = run.daemon
+    try:
+        result: dict = {}
+        records = []
+
+        def loop() -> None:
+            daemon.run(until=lambda r: records.append(r) or len(records) >= 40)
+
+        thread = threading.Thread(target=loop)
+        thread.start()
+        while len(records) < 4 and thread.is_alive():
+            threading.Event().wait(0.001)
+        result = daemon.submit("stop")
+        stopped_at = run.emulator.now()
+        daemon.request_shutdown()
+        thread.join(30)
+        assert result["ok"] and result["mode"] == "stopped"
+        # the board got MODE = STOP while the cycle was waiting, not at a later cycle
+        assert run.emulator.cb405.mode == Mode.STOP
+        later = [r for r in records if r.t > stopped_at]
+        assert len(later) <= 1
+    finally:
+        run.finish()
+
+
+def test_goto_refused_outside_the_map_or_too_close_to_a_wall(tmp_path: Path) -> None:
+    run = start(bench_scenario(tmp_path), goto=False)
+    try:
+        reply = run.daemon.submit("goto", x=20.0, y=0.0)
+        assert not reply["ok"] and "outside the map" in reply["error"]
+        reply = run.daemon.submit("goto", x=5.9, y=0.0)  # 0.1 m from the wall at x = 6
+        assert not reply["ok"] and "wall" in reply["error"]
+        assert run.daemon.modes.mode == "idle"
+        reply = run.daemon.submit("goto", x=2.0, y=1.0)
+        assert reply["ok"] and run.daemon.modes.mode == "seek"
+    finally:
+        run.finish()
+
+
+def test_pose_request_resets_the_estimate(tmp_path: Path) -> None:
+    run = start(bench_scenario(tmp_path), goto=False)
+    try:
+        reply = run.daemon.submit("pose", x=1.0, y=-1.0, theta=0.5)
+        assert reply["ok"]
+        record = cycles(run, 1)[-1]
+        assert record.pose is not None and abs(record.pose[0] - 1.0) < 0.05 and abs(record.pose[2] - 0.5) < 0.05
+        assert record.cov is not None and record.cov[0][0] <= 0.011
+        assert not run.daemon.submit("pose", x=50.0, y=0.0, theta=0.0)["ok"]
+    finally:
+        run.finish()
+
+
+def _bad_config(tmp_path: Path, port_cb405: str, port_pic: str) -> Path:
+    text = DEFAULT_CONFIG.read_text()
+    text = text.replace('port = "/dev/ttyUSB0"', f'port = "{port_cb405}"')
+    text = text.replace('port = "/dev/ttyUSB1"', f'port = "{port_pic}"')
+    text = text.replace('map = "maps/bedroom.toml"', f'map = "{ROOT / "config" / "maps" / "open-room.toml"}"')
+    text = text.replace('chair = "chair.toml"', f'chair = "{ROOT / "config" / "chair.toml"}"')
+    text = text.replace('avoid = "fuzzy/avoid.toml"', f'avoid = "{ROOT / "config" / "fuzzy" / "avoid.toml"}"')
+    text = text.replace('seek = "fuzzy/seek.toml"', f'seek = "{ROOT / "config" / "fuzzy" / "seek.toml"}"')
+    text = text.replace("stop_distance_m = 0.25", "stop_distance_m = -0.25")
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    return path
+
+
+def test_bad_config_exits_2_and_never_opens_a_port(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    emulator = Emulator.from_scenario(bench_scenario(tmp_path), ROOT / "config" / "chair.toml", record_wire=True)
+    emulator.register("badconfig")
+    try:
+        path = _bad_config(tmp_path, "sim://cb405?emulator=badconfig", "sim://pic?emulator=badconfig")
+        assert cli.main(["--config", str(path)]) == 2
+        err = capsys.readouterr().err
+        assert str(path) in err and "governor.stop_distance_m" in err and "greater than" in err
+        assert cli.main(["--config", str(path), "--emulate", "--fast"]) == 2
+        emulator.advance_to(1.0)
+        assert emulator.wire_log == []  # the CB405 (and the PIC) received no byte
+    finally:
+        emulator.close()
+
+
+def test_emulated_run_exits_0_on_arrival(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "run.jsonl"
+    assert cli.main(["--emulate", "--fast", "--telemetry", str(out)]) == 0
+    summary = capsys.readouterr().out.strip().splitlines()[-1]
+    assert "arrived" in summary and "MODE=STOP setpoints 0/0" in summary
+    from wheelchaird.telemetry import read_telemetry
+
+    run = read_telemetry(out)
+    assert run.end is not None and run.end["result"] == "arrived"
+    assert run.cycles and {"k", "t", "mode", "pose", "cov", "odom", "truth", "ranges", "wheel", "cmd", "goal",
+                            "compute_ms", "latency_ms"} <= set(run.cycles[0])
+
+
+def test_sigterm_to_a_real_process_leaves_the_cb405_stopped() -> None:
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "wheelchaird.cli", "--emulate"],  # real time
+        cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    try:
+        # wait until it reports ready (the log goes to stderr), then let it drive a little
+        assert proc.stderr is not None
+        for line in proc.stderr:
+            if "goal_set" in line:
+                break
+        threading.Event().wait(2.5)
+        proc.send_signal(signal.SIGTERM)
+        out, _ = proc.communicate(timeout=20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0
+    last = out.strip().splitlines()[-1]
+    assert "stopped" in last and "MODE=STOP setpoints 0/0" in last
