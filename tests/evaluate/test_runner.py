@@ -1,0 +1,69 @@
+"""wheelchair-eval run: real lock-step runs of a short scenario through wheelchaird.emulate."""
+
+from __future__ import annotations
+
+import json
+import tomllib
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+from wheelchaird.evaluate.cli import main
+from wheelchaird.evaluate.runner import plan_jobs, run_job, run_jobs, scenario_with_seed
+from wheelchaird.telemetry import RESULTS, read_telemetry
+
+ROOT = Path(__file__).resolve().parents[2]
+STRAIGHT = ROOT / "config" / "scenarios" / "bench-straight.toml"
+
+
+def test_another_seed_is_a_faithful_copy(tmp_path: Path) -> None:
+    assert scenario_with_seed(STRAIGHT, 1, tmp_path) == STRAIGHT  # its own seed: the file itself
+    copy = scenario_with_seed(STRAIGHT, 7, tmp_path)
+    data, original = tomllib.loads(copy.read_text()), tomllib.loads(STRAIGHT.read_text())
+    assert data["seed"] == 7
+    assert Path(data["map"]) == (STRAIGHT.parent / original["map"]).resolve()
+    assert {k: v for k, v in data.items() if k not in ("seed", "map")} == {
+        k: v for k, v in original.items() if k not in ("seed", "map")
+    }
+
+
+def test_parallel_runs_are_measured_and_repeatable(tmp_path: Path) -> None:
+    jobs = plan_jobs([STRAIGHT], seeds=2, out_dir=tmp_path)
+    assert [j.seed for j in jobs] == [1, 2]
+    seen: list[int] = []
+    runs = run_jobs(jobs, workers=2, progress=lambda done, total, m: seen.append(done))
+    assert seen == [1, 2]
+    for job, m in zip(jobs, runs, strict=True):
+        assert m.result in RESULTS, m.reason
+        assert m.seed == job.seed and m.scenario == "bench-straight"
+        assert m.cycles > 5 and m.path_source == "truth" and m.path_length_m > 0
+        header = read_telemetry(job.telemetry).header
+        assert tomllib.loads(Path(header["scenario"]).read_text())["seed"] == job.seed
+    # Lock-step: the same seed is the same run, to the last figure.
+    again = run_job(replace(jobs[0], telemetry=tmp_path / "again.jsonl"))
+    assert replace(again, telemetry="") == replace(runs[0], telemetry="")
+
+
+def test_a_run_that_cannot_start_is_an_error_row(tmp_path: Path) -> None:
+    job = replace(plan_jobs([STRAIGHT], 1, tmp_path)[0], config=tmp_path / "missing.toml")
+    m = run_job(job)
+    assert m.result == "error" and "missing.toml" in m.reason
+
+
+def test_cli_run_writes_the_report(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    code = main(["run", str(STRAIGHT), "--seeds", "1", "--jobs", "1", "--out", str(tmp_path / "out")])
+    report = json.loads((tmp_path / "out" / "report.json").read_text())
+    assert len(report["runs"]) == 1
+    arrived = report["runs"][0]["result"] == "arrived" and report["runs"][0]["collisions"] == 0
+    assert code == (0 if arrived else 1)
+    assert "bench-straight" in capsys.readouterr().out
+    assert (tmp_path / "out" / "report.csv").read_text().startswith("kind,scenario,seed")
+
+
+def test_cli_run_refuses_a_bad_scenario(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bad = tmp_path / "bad.toml"
+    bad.write_text('name = "x"\nmap = "nowhere.toml"\n')
+    assert main(["run", str(bad), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "bad.toml" in err and "start" in err
