@@ -620,6 +620,8 @@ class Daemon:
                 log.info("arrived", x=goal[0], y=goal[1], distance_m=distance)
             if decision.mode == "fault":
                 log.warning("fault", reason=decision.reason)
+            if self.notifier is not None:
+                self.notifier.status(f"{decision.mode}" + (f": {decision.reason}" if decision.reason else ""))
         # controller and governor
         wish = (0.0, 0.0)
         if decision.drive:

@@ -180,3 +180,30 @@ def test_sigterm_to_a_real_process_leaves_the_cb405_stopped() -> None:
     assert proc.returncode == 0
     last = out.strip().splitlines()[-1]
     assert "stopped" in last and "MODE=STOP setpoints 0/0" in last
+
+
+def test_a_late_cycle_skips_to_the_next_deadline_without_a_burst(tmp_path: Path) -> None:
+    run = start(bench_scenario(tmp_path), goto=False)
+    daemon = run.daemon
+    try:
+        real_cycle = daemon.run_cycle
+        calls = []
+
+        def cycle_with_one_stall():
+            record = real_cycle()
+            calls.append(record.t)
+            if len(calls) == 3:
+                daemon.clock.sleep_until(record.t + 2.5)  # this cycle takes 2.5 periods
+            return record
+
+        daemon.run_cycle = cycle_with_one_stall  # type: ignore[method-assign]
+        daemon.run(max_cycles=6)
+        t0 = daemon.timer.t0
+        slots = [round(t - t0, 6) for t in calls]
+        # cycles 0, 1, 2 on time; cycle 2 overran to 4.5 s: deadlines 3 and 4 are skipped,
+        # the next cycle runs at 5 s, and the grid t0 + k*T is kept (no drift)
+        assert [int(s) for s in slots] == [0, 1, 2, 5, 6, 7]
+        assert all(s - int(s) < 0.05 for s in slots)
+        assert daemon.timer.stats.overruns == 1 and daemon.timer.stats.skipped == 2
+    finally:
+        run.finish()
