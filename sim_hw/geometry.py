@@ -50,7 +50,7 @@ class Surfaces:
     y2: np.ndarray
     dx: np.ndarray
     dy: np.ndarray
-    neg_inv_length2: np.ndarray  # -1 / |p2 - p1|^2 (-inf for an edge point)
+    neg_inv_length2: np.ndarray  # -1 / |p2 - p1|^2 (0 for an edge point)
     nx: np.ndarray  # unit normal (0 for an edge point)
     ny: np.ndarray
     diffuse: np.ndarray  # True for edge points: heard at any incidence
@@ -104,7 +104,7 @@ def build_surfaces(
         column(np.concatenate([seg[:, 3], edges[:, 1]])),
         np.concatenate([deltas[:, 0], zeros]),
         np.concatenate([deltas[:, 1], zeros]),
-        np.concatenate([-1.0 / (length * length), np.full(k, -np.inf)]),
+        np.concatenate([-1.0 / (length * length), zeros]),
         np.concatenate([-deltas[:, 1] / length, zeros]),
         np.concatenate([deltas[:, 0] / length, zeros]),
         np.concatenate([np.zeros(len(seg), dtype=bool), np.ones(k, dtype=bool)]),
@@ -169,108 +169,109 @@ def cone_echo(
     # ex * a + ey * b >= 0.
     la, lb = slope * c + s, slope * s - c
     ra, rb = slope * c - s, slope * s + c
-    # One errstate for the whole query: divisions by zero (a segment parallel
-    # to a boundary ray) give inf/nan, which fmax/fmin ignore or which make
-    # the in-cone interval empty, as they should.
-    with np.errstate(divide="ignore", invalid="ignore"):
-        if len(surfaces.x1):
-            ex1 = surfaces.x1 - apex_x
-            ey1 = surfaces.y1 - apex_y
-            ex2 = surfaces.x2 - apex_x
-            ey2 = surfaces.y2 - apex_y
-            l1 = ex1 * la + ey1 * lb
-            l2 = ex2 * la + ey2 * lb
-            r1 = ex1 * ra + ey1 * rb
-            r2 = ex2 * ra + ey2 * rb
-            # p(t) = p1 + t (p2 - p1) is inside the cone for t in [lo, hi]
-            # (empty when both ends are outside the same boundary: then the
-            # crossing lies outside [0, 1] and lo > hi; an edge point outside
-            # gets a crossing of -inf, hence hi = -inf).
-            tl = l1 / (l1 - l2)
-            tr = r1 / (r1 - r2)
-            lo = np.fmax(np.fmax((l1 < 0.0) * tl, (r1 < 0.0) * tr), 0.0)
-            hi = np.fmin(np.fmin(1.0 - (l2 < 0.0) * (1.0 - tl), 1.0 - (r2 < 0.0) * (1.0 - tr)), 1.0)
-            dx, dy = surfaces.dx, surfaces.dy
-            # The nearest point of the in-cone part: the foot of the perpendicular,
-            # clamped (an edge point's foot is nan, which clamps to lo = 0).
-            t = np.fmin(np.fmax((ex1 * dx + ey1 * dy) * surfaces.neg_inv_length2, lo), hi)
-            qx = ex1 + t * dx
-            qy = ey1 + t * dy
-            dist2 = qx * qx + qy * qy
-            # The normal component of q is the same all along the segment: the
-            # perpendicular distance. cos(incidence) = |perp| / |q|.
-            perp = ex1 * surfaces.nx + ey1 * surfaces.ny
-            perp2 = perp * perp
-            specular = perp2 >= (cos2_spec * (1.0 - 1e-12)) * dist2
-            if edge_echoes:
-                specular |= surfaces.diffuse
-            in_cone = lo <= hi
-            heard = in_cone & (dist2 <= range2) & specular
-            seg_d = np.where(heard, dist2, np.inf)
-            # Only a surface in the beam that is not heard can hide another.
-            silent = in_cone & ~heard
-        circ = surfaces.circles
-        if len(circ):
-            vx = circ[:, 0] - apex_x
-            vy = circ[:, 1] - apex_y
-            r = circ[:, 2]
-            dc = np.hypot(vx, vy)
-            along = vx * c + vy * s
-            across = vy * c - vx * s
-            beta = np.abs(np.arctan2(across, along))
-            gamma = np.arcsin(np.minimum(r / dc, 1.0))
-            inside_axis = beta <= half_angle
-            # Circle straddling the cone's edge: the nearest in-cone point is on the
-            # boundary ray on the circle's side.
-            ex = np.where(across >= 0, lx, rx)
-            ey = np.where(across >= 0, ly, ry)
-            proj = vx * ex + vy * ey
-            disc = r * r - (dc * dc - proj * proj)
-            edge_ok = (~inside_axis) & (beta - gamma <= half_angle) & (disc >= 0) & (proj > 0)
-            root = np.sqrt(np.maximum(disc, 0.0))
-            edge_dist = proj - root
-            # Incidence at that point: ray e against the normal (q - centre) / r.
-            edge_cos = np.abs((edge_dist * ex - vx) * ex + (edge_dist * ey - vy) * ey) / r
-            dist = np.where(inside_axis, np.maximum(dc - r, 0.0), edge_dist)
-            cos_inc = np.where(inside_axis | (dc <= r), 1.0, np.minimum(edge_cos, 1.0))
-            dist = np.where(dc <= r, 0.0, dist)
-            heard = (inside_axis | edge_ok | (dc <= r)) & (dist <= max_range)
-            heard &= cos_inc >= math.cos(specular_angle) - 1e-12
-            circ_d = np.where(heard, dist * dist, np.inf)
-            # The echo point, relative to the apex: towards the centre, or along the edge ray.
-            ux = np.where(inside_axis, vx / dc, ex)
-            uy = np.where(inside_axis, vy / dc, ey)
+    # No division below can be by zero (numpy would warn): each denominator
+    # that can vanish gets 1 added where it does, and the masks make that
+    # value irrelevant.
+    if len(surfaces.x1):
+        ex1 = surfaces.x1 - apex_x
+        ey1 = surfaces.y1 - apex_y
+        ex2 = surfaces.x2 - apex_x
+        ey2 = surfaces.y2 - apex_y
+        l1 = ex1 * la + ey1 * lb
+        l2 = ex2 * la + ey2 * lb
+        r1 = ex1 * ra + ey1 * rb
+        r2 = ex2 * ra + ey2 * rb
+        # p(t) = p1 + t (p2 - p1) is inside the cone for t in [lo, hi].
+        # With both ends outside the same boundary the "crossing" lies
+        # outside [0, 1] (or is the negative l1 itself when l1 = l2, e.g.
+        # an edge point), so that lo > hi.
+        span_l = l1 - l2
+        span_r = r1 - r2
+        tl = l1 / (span_l + (span_l == 0.0))
+        tr = r1 / (span_r + (span_r == 0.0))
+        lo = np.fmax(np.fmax((l1 < 0.0) * tl, (r1 < 0.0) * tr), 0.0)
+        hi = np.fmin(np.fmin(1.0 - (l2 < 0.0) * (1.0 - tl), 1.0 - (r2 < 0.0) * (1.0 - tr)), 1.0)
+        dx, dy = surfaces.dx, surfaces.dy
+        # The nearest point of the in-cone part: the foot of the perpendicular,
+        # clamped (an edge point's foot is 0: the point itself).
+        t = np.fmin(np.fmax((ex1 * dx + ey1 * dy) * surfaces.neg_inv_length2, lo), hi)
+        qx = ex1 + t * dx
+        qy = ey1 + t * dy
+        dist2 = qx * qx + qy * qy
+        # The normal component of q is the same all along the segment: the
+        # perpendicular distance. cos(incidence) = |perp| / |q|.
+        perp = ex1 * surfaces.nx + ey1 * surfaces.ny
+        perp2 = perp * perp
+        specular = perp2 >= (cos2_spec * (1.0 - 1e-12)) * dist2
+        if edge_echoes:
+            specular |= surfaces.diffuse
+        in_cone = lo <= hi
+        heard = in_cone & (dist2 <= range2) & specular
+        seg_d = np.where(heard, dist2, np.inf)
+        # Only a surface in the beam that is not heard can hide another.
+        silent = in_cone & ~heard
+    circ = surfaces.circles
+    if len(circ):
+        vx = circ[:, 0] - apex_x
+        vy = circ[:, 1] - apex_y
+        r = circ[:, 2]
+        dc = np.maximum(np.hypot(vx, vy), 1e-12)
+        along = vx * c + vy * s
+        across = vy * c - vx * s
+        beta = np.abs(np.arctan2(across, along))
+        gamma = np.arcsin(np.minimum(r / dc, 1.0))
+        inside_axis = beta <= half_angle
+        # Circle straddling the cone's edge: the nearest in-cone point is on the
+        # boundary ray on the circle's side.
+        ex = np.where(across >= 0, lx, rx)
+        ey = np.where(across >= 0, ly, ry)
+        proj = vx * ex + vy * ey
+        disc = r * r - (dc * dc - proj * proj)
+        edge_ok = (~inside_axis) & (beta - gamma <= half_angle) & (disc >= 0) & (proj > 0)
+        root = np.sqrt(np.maximum(disc, 0.0))
+        edge_dist = proj - root
+        # Incidence at that point: ray e against the normal (q - centre) / r.
+        edge_cos = np.abs((edge_dist * ex - vx) * ex + (edge_dist * ey - vy) * ey) / r
+        dist = np.where(inside_axis, np.maximum(dc - r, 0.0), edge_dist)
+        cos_inc = np.where(inside_axis | (dc <= r), 1.0, np.minimum(edge_cos, 1.0))
+        dist = np.where(dc <= r, 0.0, dist)
+        heard = (inside_axis | edge_ok | (dc <= r)) & (dist <= max_range)
+        heard &= cos_inc >= math.cos(specular_angle) - 1e-12
+        circ_d = np.where(heard, dist * dist, np.inf)
+        # The echo point, relative to the apex: towards the centre, or along the edge ray.
+        ux = np.where(inside_axis, vx / dc, ex)
+        uy = np.where(inside_axis, vy / dc, ey)
 
-        # Nearest candidate first; a candidate whose ray from the sensor is
-        # crossed by another surface (one silent at this angle: a heard one
-        # would have been nearer) is hidden behind it and dropped.
-        while True:
-            i_seg = int(seg_d.argmin()) if len(surfaces.x1) else -1
-            i_circ = int(circ_d.argmin()) if len(circ) else -1
-            d_seg = seg_d[i_seg] if i_seg >= 0 else math.inf
-            d_circ = circ_d[i_circ] if i_circ >= 0 else math.inf
-            if d_seg == math.inf and d_circ == math.inf:
-                return None
-            if d_seg <= d_circ:
-                px, py = float(qx[i_seg]), float(qy[i_seg])
-                blockers = silent & (dist2 < d_seg)
-                if _hidden(surfaces, ex1, ey1, blockers, px, py, i_seg, -1, apex_x, apex_y):
-                    seg_d[i_seg] = math.inf
-                    continue
-                inc = 0.0
-                if d_seg > 0 and not surfaces.diffuse[i_seg]:
-                    inc = math.acos(min(1.0, math.sqrt(float(perp2[i_seg] / d_seg))))
-                return Echo(math.sqrt(float(d_seg)), surfaces.reflector_names[i_seg], inc)
-            length = math.sqrt(float(d_circ))
-            px, py = length * float(ux[i_circ]), length * float(uy[i_circ])
-            if len(surfaces.x1):
-                hidden = _hidden(surfaces, ex1, ey1, silent & (dist2 < d_circ), px, py, -1, i_circ, apex_x, apex_y)
-            else:
-                hidden = _hidden(surfaces, None, None, None, px, py, -1, i_circ, apex_x, apex_y)
-            if hidden:
-                circ_d[i_circ] = math.inf
+    # Nearest candidate first; a candidate whose ray from the sensor is
+    # crossed by another surface (one silent at this angle: a heard one
+    # would have been nearer) is hidden behind it and dropped.
+    while True:
+        i_seg = int(seg_d.argmin()) if len(surfaces.x1) else -1
+        i_circ = int(circ_d.argmin()) if len(circ) else -1
+        d_seg = seg_d[i_seg] if i_seg >= 0 else math.inf
+        d_circ = circ_d[i_circ] if i_circ >= 0 else math.inf
+        if d_seg == math.inf and d_circ == math.inf:
+            return None
+        if d_seg <= d_circ:
+            px, py = float(qx[i_seg]), float(qy[i_seg])
+            blockers = silent & (dist2 < d_seg)
+            if _hidden(surfaces, ex1, ey1, blockers, px, py, i_seg, -1, apex_x, apex_y):
+                seg_d[i_seg] = math.inf
                 continue
-            return Echo(length, surfaces.circle_names[i_circ], math.acos(float(cos_inc[i_circ])))
+            inc = 0.0
+            if d_seg > 0 and not surfaces.diffuse[i_seg]:
+                inc = math.acos(min(1.0, math.sqrt(float(perp2[i_seg] / d_seg))))
+            return Echo(math.sqrt(float(d_seg)), surfaces.reflector_names[i_seg], inc)
+        length = math.sqrt(float(d_circ))
+        px, py = length * float(ux[i_circ]), length * float(uy[i_circ])
+        if len(surfaces.x1):
+            hidden = _hidden(surfaces, ex1, ey1, silent & (dist2 < d_circ), px, py, -1, i_circ, apex_x, apex_y)
+        else:
+            hidden = _hidden(surfaces, None, None, None, px, py, -1, i_circ, apex_x, apex_y)
+        if hidden:
+            circ_d[i_circ] = math.inf
+            continue
+        return Echo(length, surfaces.circle_names[i_circ], math.acos(float(cos_inc[i_circ])))
 
 
 def _hidden(
@@ -295,10 +296,12 @@ def _hidden(
     if n and ex1 is not None and ey1 is not None and blockers is not None and blockers[:n].any():
         ex, ey = ex1[:n], ey1[:n]
         dx, dy = surfaces.dx[:n], surfaces.dy[:n]
-        denom = qx * dy - qy * dx  # cross(q, d)
+        denom = qx * dy - qy * dx  # cross(q, d); 0 for a segment parallel to the ray
+        flat = denom == 0.0
+        denom = denom + flat
         t = (ex * dy - ey * dx) / denom  # along the ray, 1 = at q
         u = (ex * qy - ey * qx) / denom  # along the segment
-        crossing = (t > 1e-9) & (t < 1.0 - 1e-9) & (u >= 0.0) & (u <= 1.0)
+        crossing = (t > 1e-9) & (t < 1.0 - 1e-9) & (u >= 0.0) & (u <= 1.0) & ~flat
         if 0 <= own_reflector < n:
             crossing[own_reflector] = False
         if crossing.any():
@@ -371,8 +374,7 @@ def _segments_hit_box(x1: np.ndarray, y1: np.ndarray, x2: np.ndarray, y2: np.nda
     ):
         parallel = p == 0
         ok &= ~(parallel & (q < 0))
-        with np.errstate(divide="ignore", invalid="ignore"):
-            r = q / p
+        r = q / (p + parallel)
         lo = np.where(~parallel & (p < 0), np.maximum(lo, r), lo)
         hi = np.where(~parallel & (p > 0), np.minimum(hi, r), hi)
     return ok & (lo <= hi)
