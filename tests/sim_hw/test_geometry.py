@@ -11,6 +11,9 @@ from hypothesis import strategies as st
 
 from sim_hw.geometry import Footprint, build_surfaces, cone_echo, footprint_clearance, footprint_contact
 
+# The queries never divide by zero: numpy would warn, and a warning here is a bug.
+pytestmark = pytest.mark.filterwarnings("error::RuntimeWarning")
+
 HALF = 0.26  # the chair's sonars
 SPEC = 0.5
 

@@ -13,6 +13,9 @@ from sim_hw.mapfile import MapSpec
 from sim_hw.scenario import ChairSpec, NoiseSpec, SonarSpec, UnmappedSpec, load_chair
 from sim_hw.world import World
 
+# The queries never divide by zero: numpy would warn, and a warning here is a bug.
+pytestmark = pytest.mark.filterwarnings("error::RuntimeWarning")
+
 ROOT = Path(__file__).resolve().parents[2]
 QUIET = NoiseSpec(sonar_sigma=0.0)
 
