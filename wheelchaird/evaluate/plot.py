@@ -5,8 +5,9 @@ coloured by the daemon's mode, the EKF path with its 2-sigma position
 ellipses now and then, the odometry path, the footprint at intervals, the
 sonar echoes (each range laid along its sensor's axis from the true pose, or
 the EKF pose without truth), the shortest-path reference, start and goal.
-Below: wheel speeds commanded and measured, the mode over time, and the
-EKF's standard deviations over time.
+Below: wheel speeds commanded and measured, the mode over time, the EKF's
+standard deviations over time, and (with truth) the position error of the
+EKF and of odometry alone against the EKF's own 2-sigma bound.
 
 matplotlib is an optional extra (`pip install 'wheelchaird[plot]'`); it is
 imported only when a plot is drawn, and its absence is a clear error. The
@@ -119,8 +120,8 @@ def plot_run(trace: Trace, scene: Scene | None, out: str | os.PathLike[str], *, 
     figure_cls = _matplotlib()
     from matplotlib.patches import Polygon  # noqa: PLC0415
 
-    fig = figure_cls(figsize=(10, 13), layout="constrained")
-    grid = fig.add_gridspec(4, 1, height_ratios=[4.0, 1.0, 0.8, 1.0])
+    fig = figure_cls(figsize=(10, 15), layout="constrained")
+    grid = fig.add_gridspec(5, 1, height_ratios=[4.0, 1.0, 0.8, 1.0, 1.0])
     ax = fig.add_subplot(grid[0])
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
@@ -190,9 +191,27 @@ def plot_run(trace: Trace, scene: Scene | None, out: str | os.PathLike[str], *, 
         sigma_ax.plot(t, diag[:, 1], label="σy (m)", color="#37b24d")
         sigma_ax.plot(t, diag[:, 2], label="σθ (rad)", color="#f08c00")
     sigma_ax.set_ylabel("EKF σ")
-    sigma_ax.set_xlabel("t (s)")
     sigma_ax.legend(fontsize=7, ncols=3, loc="upper right")
     sigma_ax.grid(alpha=0.3)
+
+    # The paper's Fig. 12 point: how far each estimate is from the truth, and
+    # whether the EKF's own 2-sigma bound covers its error.
+    error_ax = fig.add_subplot(grid[4], sharex=speeds)
+    if trace.truth is not None:
+        ekf_err = np.hypot(*(trace.pose[:, :2] - trace.truth[:, :2]).T)
+        error_ax.plot(t, ekf_err, color="#1c7ed6", label="EKF position error (m)")
+        if trace.odom is not None:
+            odom_err = np.hypot(*(trace.odom[:, :2] - trace.truth[:, :2]).T)
+            error_ax.plot(t, odom_err, color="#d62728", ls="--", label="odometry position error (m)")
+        if trace.cov is not None:
+            bound = 2.0 * np.sqrt(np.maximum(trace.cov[:, 0, 0] + trace.cov[:, 1, 1], 0.0))
+            error_ax.plot(t, bound, color="#1c7ed6", ls=":", lw=1.0, label="EKF 2σ (m)")
+        error_ax.legend(fontsize=7, ncols=3, loc="upper left")
+    else:
+        error_ax.text(0.5, 0.5, "no truth in this telemetry", transform=error_ax.transAxes, ha="center")
+    error_ax.set_ylabel("error vs truth")
+    error_ax.set_xlabel("t (s)")
+    error_ax.grid(alpha=0.3)
 
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
