@@ -637,6 +637,9 @@ class Daemon:
             result = self.governor.apply(wish[0], wish[1], ranges, np.concatenate(known))
             command = (result.left_m_s, result.right_m_s)
             governed = result.reason
+            if result.reason is not None and result.reason.startswith("non-finite"):
+                decision = self.modes.fail(result.reason)  # a NaN anywhere: zero and fault
+                log.warning("fault", reason=result.reason)
         else:
             self.governor.reset()
             command = (0.0, 0.0)
@@ -657,7 +660,6 @@ class Daemon:
         elif decision.mode == "manual" and before != "manual":
             self.governor.reset()
         latency_ms = (self.clock.now() - t_start) * 1000.0 if sent is not None else None
-        self.odom_pose = self.odom_pose if self.pose_known else None
         rec = self._record(k, t_start, pose, cov, compute_ms)
         rec.cmd = list(sent) if sent is not None else None
         rec.latency_ms = latency_ms

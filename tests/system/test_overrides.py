@@ -200,3 +200,16 @@ board = "cb405"
         assert moved_m(pose, run.emulator.true_pose()) < 0.005
     finally:
         run.finish()
+
+
+def test_a_nan_from_the_controller_zeroes_and_faults(tmp_path: Path) -> None:
+    run = start(bench_scenario(tmp_path))
+    try:
+        cycles(run, 3)
+        run.daemon.seek.command = lambda d, phi: (float("nan"), 0.1)  # type: ignore[method-assign]
+        record = cycles(run, 1)[-1]
+        assert record.mode == "fault" and "non-finite" in (record.reason or "")
+        assert record.cmd == [0.0, 0.0]
+        assert run.emulator.cb405.mode == Mode.STOP
+    finally:
+        run.finish()
