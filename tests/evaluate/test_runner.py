@@ -52,13 +52,14 @@ def test_a_run_that_cannot_start_is_an_error_row(tmp_path: Path) -> None:
 
 
 def test_cli_run_writes_the_report(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    code = main(["run", str(STRAIGHT), "--seeds", "1", "--jobs", "1", "--out", str(tmp_path / "out")])
+    code = main(["run", str(STRAIGHT), "--seeds", "1", "--jobs", "1", "--out", str(tmp_path / "out"), "--plots"])
     report = json.loads((tmp_path / "out" / "report.json").read_text())
     assert len(report["runs"]) == 1
     arrived = report["runs"][0]["result"] == "arrived" and report["runs"][0]["collisions"] == 0
     assert code == (0 if arrived else 1)
     assert "bench-straight" in capsys.readouterr().out
     assert (tmp_path / "out" / "report.csv").read_text().startswith("kind,scenario,seed")
+    assert (tmp_path / "out" / "img" / "bench-straight-seed1.png").read_bytes().startswith(b"\x89PNG")
 
 
 def test_cli_run_refuses_a_bad_scenario(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

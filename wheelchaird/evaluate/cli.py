@@ -1,6 +1,6 @@
 """`wheelchair-eval`: run scenarios and report, plot a run, compare two reports, calibrate the EKF's noise.
 
-    wheelchair-eval run SCENARIO... [--seeds N] [--jobs J] [--out DIR] [--runs] [--config FILE]
+    wheelchair-eval run SCENARIO... [--seeds N] [--jobs J] [--out DIR] [--runs] [--plots] [--config FILE]
     wheelchair-eval metrics TELEMETRY... [--scenario FILE | --map FILE]
     wheelchair-eval plot TELEMETRY [-o FILE.png] [--scenario FILE | --map FILE]
     wheelchair-eval compare A/report.json B/report.json
@@ -57,6 +57,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
     json_path, csv_path = write_report(report, args.out)
     print(format_table(report, runs=args.runs))
     print(f"\nreport: {json_path}  {csv_path}")
+    if args.plots:
+        from wheelchaird.evaluate.plot import plot_telemetry  # noqa: PLC0415
+
+        first: dict[str, RunMetrics] = {}
+        for job, m in zip(jobs, runs, strict=True):
+            if m.result != "error":
+                first.setdefault(job.name, m)
+        for name, m in first.items():
+            out, _ = plot_telemetry(m.telemetry, Path(args.out) / "img" / f"{name}-seed{m.seed}.png")
+            print(f"plot: {out}")
     ok = all(r.result == "arrived" and r.collisions == 0 for r in runs)
     return 0 if ok else 1
 
@@ -118,6 +128,7 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--jobs", type=int, default=0, help="parallel processes (default: one per CPU)")
     run.add_argument("--out", type=Path, default=Path("eval-out"), help="report directory (default eval-out)")
     run.add_argument("--runs", action="store_true", help="also print a line per run")
+    run.add_argument("--plots", action="store_true", help="draw each scenario's first run into OUT/img/")
     run.add_argument("--config", type=Path, default=None, help="the daemon's config (default config/wheelchaird.toml)")
     run.set_defaults(func=_cmd_run)
 
