@@ -68,3 +68,28 @@ def test_a_moving_chair_is_flagged(tmp_path: Path) -> None:
 def test_sample_stats_of_nothing() -> None:
     stats = sample_stats("x", np.array([np.nan, np.nan]))
     assert stats.n == 0 and stats.missing == 2 and math.isnan(stats.mean)
+
+
+def test_calibrate_recovers_the_emulators_sonar_noise(tmp_path: Path) -> None:
+    """End to end: the daemon standing still in the emulator, its telemetry, eq. 19-20."""
+    import tomllib
+
+    from wheelchaird import emulate
+    from wheelchaird.config import load_config
+    from wheelchaird.telemetry import TelemetryWriter
+
+    scenario = Path(__file__).resolve().parents[2] / "config" / "scenarios" / "bench-straight.toml"
+    sigma = tomllib.loads(scenario.read_text())["noise"]["sonar_sigma"]
+    with TelemetryWriter(tmp_path / "still.jsonl", keep_previous=0) as writer:
+        run = emulate.EmulatedRun(load_config(), scenario, telemetry=writer)
+        try:
+            run.begin(goto=False)  # a pose, no goal: the chair stands where it is
+            run.daemon.run(max_cycles=150)
+        finally:
+            run.finish()
+    cal = calibrate(load_trace(tmp_path / "still.jsonl"))
+    heard = [s for s in cal.sonars if s.n >= 100]
+    assert len(heard) >= 2, cal.sonars  # the open room's walls are in at least two beams
+    for stats in heard:
+        assert stats.sigma == pytest.approx(sigma, rel=0.2)  # the emulator's noise, measured back
+    assert all(w.variance == 0.0 for w in cal.wheels)  # standing still: encoders read exactly 0

@@ -16,6 +16,8 @@ What goes into `config/wheelchaird.toml`:
   stands still with quantised encoders measures exactly zero speed: that is
   no usable dV (the EKF needs dV > 0), and the output says so instead of
   printing 0 (record at a constant commanded speed to measure it).
+Record at a period no shorter than the PIC's sweep (four rangings, ~0.26 s):
+a reading repeated in two cycles would count twice and shrink the variance.
 """
 
 from __future__ import annotations
@@ -103,7 +105,7 @@ def calibrate(trace: Trace, skip_s: float = 0.0) -> Calibration:
         warnings.append("no ranges in the telemetry")
     wheels = []
     if trace.wheel is not None:
-        wheels = [sample_stats(side, trace.wheel[keep, j]) for j, side in enumerate(("left", "right"))]
+        wheels = [sample_stats(f"wheel {side}", trace.wheel[keep, j]) for j, side in enumerate(("left", "right"))]
     else:
         warnings.append("no measured wheel speeds in the telemetry")
     return Calibration(str(trace.path), int(keep.sum()), sonars, wheels, warnings)
