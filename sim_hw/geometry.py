@@ -208,8 +208,6 @@ def cone_echo(
         in_cone = lo <= hi
         heard = in_cone & (dist2 <= range2) & specular
         seg_d = np.where(heard, dist2, np.inf)
-        # Only a surface in the beam that is not heard can hide another.
-        silent = in_cone & ~heard
     circ = surfaces.circles
     if len(circ):
         vx = circ[:, 0] - apex_x
@@ -243,8 +241,11 @@ def cone_echo(
         uy = np.where(inside_axis, vy / dc, ey)
 
     # Nearest candidate first; a candidate whose ray from the sensor is
-    # crossed by another surface (one silent at this angle: a heard one
-    # would have been nearer) is hidden behind it and dropped.
+    # crossed by another surface is hidden behind it and dropped. Only a
+    # segment in the beam and nearer can cross that ray, and only one that is
+    # not a candidate any more (silent, or itself hidden and dropped): a live
+    # candidate nearer would have been taken first. That gate spares the
+    # crossing test in the common case.
     while True:
         i_seg = int(seg_d.argmin()) if len(surfaces.x1) else -1
         i_circ = int(circ_d.argmin()) if len(circ) else -1
@@ -254,7 +255,7 @@ def cone_echo(
             return None
         if d_seg <= d_circ:
             px, py = float(qx[i_seg]), float(qy[i_seg])
-            blockers = silent & (dist2 < d_seg)
+            blockers = in_cone & (dist2 < d_seg) & (seg_d == math.inf)
             if _hidden(surfaces, ex1, ey1, blockers, px, py, i_seg, -1, apex_x, apex_y):
                 seg_d[i_seg] = math.inf
                 continue
@@ -265,7 +266,8 @@ def cone_echo(
         length = math.sqrt(float(d_circ))
         px, py = length * float(ux[i_circ]), length * float(uy[i_circ])
         if len(surfaces.x1):
-            hidden = _hidden(surfaces, ex1, ey1, silent & (dist2 < d_circ), px, py, -1, i_circ, apex_x, apex_y)
+            blockers = in_cone & (dist2 < d_circ) & (seg_d == math.inf)
+            hidden = _hidden(surfaces, ex1, ey1, blockers, px, py, -1, i_circ, apex_x, apex_y)
         else:
             hidden = _hidden(surfaces, None, None, None, px, py, -1, i_circ, apex_x, apex_y)
         if hidden:
@@ -289,8 +291,8 @@ def _hidden(
     """Whether the open ray from the apex to q (relative to the apex) crosses a segment or a circle.
 
     Crossings at q itself (the surface q is on, segments meeting there) do
-    not count; neither does the candidate's own circle. Only the segments
-    flagged in `blockers` (in the beam, silent, nearer than q) are tested.
+    not count; neither does the candidate's own circle. Segments are tested
+    only if some segment is flagged in `blockers` (could cross the ray).
     """
     n = len(surfaces.segments)
     if n and ex1 is not None and ey1 is not None and blockers is not None and blockers[:n].any():
@@ -319,9 +321,6 @@ def _hidden(
         if blocking.any():
             return True
     return False
-
-
-
 
 
 # Footprint ----------------------------------------------------------------------
