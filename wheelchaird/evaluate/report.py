@@ -3,8 +3,10 @@
 A report is JSON: `{"version": 1, "runs": [RunMetrics...], "scenarios":
 {name: aggregate}}`. An aggregate has the success rate (runs that arrived),
 the collision count, and for each figure its median over the runs and its
-worst case (with the seed of the worst run). `time_to_goal_s` is taken over
-the runs that arrived. "Worst" and "better" follow each figure's direction:
+worst case (with the seed of the worst run). Time to goal, path length and
+path-length ratio are taken over the runs that arrived (a run cut short by a
+timeout or a collision has a short path, not an efficient one); the other
+figures over every run. "Worst" and "better" follow each figure's direction:
 less is better for times, ratios and errors, more for clearance and success,
 and closer to 3 (the state dimension) for the mean NEES.
 """
@@ -38,6 +40,7 @@ __all__ = [
 
 REPORT_VERSION = 1
 NEES_TARGET = 3.0  # E[NEES] of a consistent 3-state filter
+ARRIVED_ONLY = frozenset({"time_to_goal_s", "path_length_m", "path_length_ratio"})
 
 # figure -> direction: "low" (less is better), "high", or "nees" (closer to 3 is better)
 FIGURES: dict[str, str] = {
@@ -76,7 +79,7 @@ def aggregate(runs: Sequence[RunMetrics]) -> dict[str, Any]:
         "results": {res: sum(1 for r in runs if r.result == res) for res in sorted({r.result for r in runs})},
     }
     for name, direction in FIGURES.items():
-        pool = arrived if name == "time_to_goal_s" else runs
+        pool = arrived if name in ARRIVED_ONLY else runs
         values = [(getattr(r, name), r.seed) for r in pool if _usable(getattr(r, name))]
         if not values:
             out[f"median_{name}"] = out[f"worst_{name}"] = out[f"worst_{name}_seed"] = None
