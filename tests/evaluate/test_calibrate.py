@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -42,19 +43,25 @@ def test_eq19_eq20_per_sensor_and_wheel(tmp_path: Path) -> None:
         assert stats.variance == pytest.approx(((x - x.mean()) ** 2).sum() / len(x), rel=1e-9)  # eq. 20, 1/N
         assert stats.sigma == pytest.approx(SIGMAS[i], rel=0.1)  # and it is the noise we put in
     assert cal.sonars[2].missing == N // 10
-    assert cal.sonar_sigma_m == pytest.approx(max(s.sigma for s in cal.sonars))
-    assert cal.wheel_speed_error_m_s == pytest.approx(math.sqrt(3) * max(wheels.std(axis=0)), rel=1e-9)
+    assert cal.sigma_range_m == pytest.approx([s.sigma for s in cal.sonars])
+    assert cal.dv_m_s == pytest.approx(list(math.sqrt(3) * wheels.std(axis=0)), rel=1e-9)
     text = format_calibration(cal)
-    assert f"sonar_sigma_m = {cal.sonar_sigma_m:.4f}" in text
-    assert f"wheel_speed_error_m_s = {cal.wheel_speed_error_m_s:.5f}" in text
+    assert "sigma_range_m = [" + ", ".join(f"{s.sigma:.4f}" for s in cal.sonars) + "]" in text
+    assert f"dv_left_m_s = {cal.dv_m_s[0]:.5f}" in text and f"dv_right_m_s = {cal.dv_m_s[1]:.5f}" in text
+    # What is printed is what the daemon's config accepts.
+    from wheelchaird.ekf import EkfParams
+
+    pasted = tomllib.loads(text.split("[ekf]", 1)[1])
+    params = EkfParams.model_validate(pasted)
+    assert params.sigma_range_m == pytest.approx(cal.sigma_range_m, abs=1e-4)
 
 
 def test_a_still_chair_with_quantised_encoders_gives_no_dv(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     path, _, _ = still_recording(tmp_path / "still.jsonl")
     assert main(["calibrate", str(path)]) == 0
     out = capsys.readouterr().out
-    assert "[ekf]" in out and "sonar_sigma_m = " in out
-    assert "wheel_speed_error_m_s = " not in out  # no usable dV, and it says why
+    assert "[ekf]" in out and "sigma_range_m = [" in out
+    assert "dv_left_m_s = " not in out  # no usable dV, and it says why
     assert "did not vary" in out
 
 
@@ -72,8 +79,6 @@ def test_sample_stats_of_nothing() -> None:
 
 def test_calibrate_recovers_the_emulators_sonar_noise(tmp_path: Path) -> None:
     """End to end: the daemon standing still in the emulator, its telemetry, eq. 19-20."""
-    import tomllib
-
     from wheelchaird import emulate
     from wheelchaird.config import load_config
     from wheelchaird.telemetry import TelemetryWriter
@@ -93,3 +98,6 @@ def test_calibrate_recovers_the_emulators_sonar_noise(tmp_path: Path) -> None:
     for stats in heard:
         assert stats.sigma == pytest.approx(sigma, rel=0.2)  # the emulator's noise, measured back
     assert all(w.variance == 0.0 for w in cal.wheels)  # standing still: encoders read exactly 0
+    front = [s.name for s in cal.sonars].index("front")
+    if cal.sonars[front].n < 2:  # nothing within 3 m ahead: it takes the largest measured sigma
+        assert cal.sigma_range_m is not None and cal.sigma_range_m[front] == max(s.sigma for s in heard)

@@ -6,16 +6,18 @@ mean x^ = (1/N) sum x_i (eq. 19) and the variance s^2 = (1/N) sum (x_i - x^)^2
 (eq. 20, the paper's 1/N form) over the samples present (a sonar's `null`,
 no echo, is not a sample; it is counted as a dropout).
 
-What goes into `config/wheelchaird.toml`:
-- `[ekf] sonar_sigma_m`: the daemon uses one sigma for every sonar (the R
-  diagonal's sigma_d); the largest per-sensor sigma is printed, so no sensor
-  is trusted more than it deserves; each sensor's own figure is in a comment.
-- `[ekf] wheel_speed_error_m_s`: the paper models a wheel-speed error as
+What goes into `config/wheelchaird.toml` (`[ekf]`, the keys of
+`wheelchaird.ekf.EkfParams`):
+- `sigma_range_m`: the R diagonal's sigma_d, one per sensor in the chair
+  file's order (the daemon also takes a single value). A sensor that heard
+  no echo gets the largest measured sigma, so none is trusted beyond what
+  was seen, and a comment names it.
+- `dv_left_m_s`, `dv_right_m_s`: the paper models a wheel-speed error as
   uniform on [-dV, dV] (Qmax = dV^2/3, eq. 11), so the dV with the measured
-  variance is sqrt(3) * sigma; the larger wheel's is printed. A chair that
-  stands still with quantised encoders measures exactly zero speed: that is
-  no usable dV (the EKF needs dV > 0), and the output says so instead of
-  printing 0 (record at a constant commanded speed to measure it).
+  variance is sqrt(3) * sigma. A chair that stands still with quantised
+  encoders measures exactly zero speed: that is no usable dV (the EKF needs
+  dV > 0), and the output says so instead of printing 0 (record at a
+  constant commanded speed to measure it).
 Record at a period no shorter than the PIC's sweep (four rangings, ~0.26 s):
 a reading repeated in two cycles would count twice and shrink the variance.
 """
@@ -70,15 +72,18 @@ class Calibration:
     warnings: list[str]
 
     @property
-    def sonar_sigma_m(self) -> float | None:
-        sigmas = [s.sigma for s in self.sonars if s.n >= 2]
-        return max(sigmas) if sigmas else None
+    def sigma_range_m(self) -> list[float] | None:
+        """Per sensor, in order; a sensor without echoes takes the largest measured sigma."""
+        measured = [s.sigma for s in self.sonars if s.n >= 2]
+        if not measured:
+            return None
+        fallback = max(measured)
+        return [s.sigma if s.n >= 2 else fallback for s in self.sonars]
 
     @property
-    def wheel_speed_error_m_s(self) -> float | None:
-        """dV = sqrt(3) sigma (uniform error with the measured variance), the larger wheel's."""
-        sigmas = [s.sigma for s in self.wheels if s.n >= 2]
-        return math.sqrt(3.0) * max(sigmas) if sigmas else None
+    def dv_m_s(self) -> list[float | None]:
+        """(left, right): dV = sqrt(3) sigma, a uniform error with the measured variance."""
+        return [math.sqrt(3.0) * s.sigma if s.n >= 2 else None for s in self.wheels]
 
 
 def calibrate(trace: Trace, skip_s: float = 0.0) -> Calibration:
@@ -123,20 +128,22 @@ def format_calibration(cal: Calibration) -> str:
             f"# {s.name:<14} {s.n:7d} {s.missing:8d} {s.mean:11.5f} {unit:<3} {s.sigma:10.6f} {s.variance:12.4e}"
         )
     lines.append("[ekf]")
-    sigma = cal.sonar_sigma_m
-    if sigma is not None and sigma > 0:
-        per = ", ".join(f"{s.name} {s.sigma:.4f}" for s in cal.sonars if s.n >= 2)
-        lines.append(f"# per sensor (m): {per}; the daemon takes one sigma for all: the largest")
-        lines.append(f"sonar_sigma_m = {sigma:.4f}")
+    sigmas = cal.sigma_range_m
+    if sigmas is not None and all(v > 0 for v in sigmas):
+        filled = [s.name for s in cal.sonars if s.n < 2]
+        names = ", ".join(s.name for s in cal.sonars)
+        lines.append(f"# sigma_d per sensor ({names}), m" + (f"; no echoes, given the largest: {', '.join(filled)}" if filled else ""))
+        lines.append("sigma_range_m = [" + ", ".join(f"{v:.4f}" for v in sigmas) + "]")
     else:
-        lines.append("# sonar_sigma_m: not measurable from this recording (no echoes, or no spread)")
-    dv = cal.wheel_speed_error_m_s
-    if dv is not None and dv > 0:
+        lines.append("# sigma_range_m: not measurable from this recording (no echoes, or no spread)")
+    dvs = cal.dv_m_s
+    if dvs and all(v is not None and v > 0 for v in dvs):
         lines.append("# dV = sqrt(3) sigma: a uniform error on [-dV, dV] with the measured variance (eq. 11)")
-        lines.append(f"wheel_speed_error_m_s = {dv:.5f}")
+        for key, dv in zip(("dv_left_m_s", "dv_right_m_s"), dvs, strict=True):
+            lines.append(f"{key} = {dv:.5f}")
     else:
         lines.append(
-            "# wheel_speed_error_m_s: the measured wheel speeds did not vary (a still chair's quantised "
-            "encoders read exactly 0); keep the configured value, or record at a constant commanded speed"
+            "# dv_left_m_s, dv_right_m_s: the measured wheel speeds did not vary (a still chair's quantised "
+            "encoders read exactly 0); keep the configured values, or record at a constant commanded speed"
         )
     return "\n".join(lines)
