@@ -42,6 +42,10 @@ class SonarArray:
         self._fired = [False] * len(self.mounts)
         self.stuck = [False] * len(self.mounts)
         self.dead = [False] * len(self.mounts)
+        # Echoes at the pose they were computed for: a chair standing still
+        # (idle, arrived, stopped) costs no geometry however often it fires.
+        self._cache_pose: Pose | None = None
+        self._cache: dict[tuple[int, float], Echo | None] = {}
 
     def sensor_pose(self, channel: int, pose: Pose) -> Pose:
         """Where sensor `channel` is in the world with the chair at `pose` (eq. 5)."""
@@ -57,8 +61,14 @@ class SonarArray:
         """The noise-free echo of `channel` with the chair at `pose` up to `max_range_m` (default: the mount's)."""
         mount = self.mounts[channel]
         limit = mount.max_range if max_range_m is None else max_range_m
+        if pose != self._cache_pose:
+            self._cache_pose = pose
+            self._cache.clear()
+        key = (channel, limit)
+        if key in self._cache:
+            return self._cache[key]
         x, y, heading = self.sensor_pose(channel, pose)
-        return cone_echo(
+        echo = cone_echo(
             self.surfaces,
             x,
             y,
@@ -68,6 +78,8 @@ class SonarArray:
             self.sonar.specular_angle,
             self.sonar.edge_echoes,
         )
+        self._cache[key] = echo
+        return echo
 
     def range(self, channel: int, pose: Pose, max_range_m: float) -> float | None:
         """One ranging of `channel` (metres, None = no echo within the range): what the PIC measures."""

@@ -159,3 +159,17 @@ def test_a_stuck_sensor_repeats_its_last_range_and_a_dead_one_reports_a_fault(ch
     world.set_sensor_dead(1, False)
     assert world.sensor_ok(1)
     assert not world.sensor_ok(7)  # not fitted
+
+
+def test_a_chair_standing_still_keeps_drawing_fresh_noise(chair: ChairSpec) -> None:
+    # The geometry of a pose is computed once; the noise is drawn every ranging.
+    world = World(wall_map(0.0, 2.8), chair, NoiseSpec(sonar_sigma=0.05), seed=3)
+    readings = [world.sonar_range(1, 3.0) for _ in range(20)]
+    assert len(set(readings)) == 20
+    assert sum(readings) / 20 == pytest.approx(2.0, abs=0.05)
+    quiet = World(wall_map(0.0, 2.8), chair, QUIET)
+    assert quiet.sonar_range(1, 3.0) == pytest.approx(2.0)
+    quiet.step(1.0, (0.25, 0.25))  # moved: the cached echo is not reused
+    assert quiet.sonar_range(1, 3.0) == pytest.approx(1.75)
+    assert quiet.sonar_range(1, 1.7) is None  # a new limit is a new question
+    assert quiet.sonar_range(1, 1.8) == pytest.approx(1.75)
