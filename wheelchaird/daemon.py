@@ -53,6 +53,8 @@ Pose = tuple[float, float, float]
 TruthSource = Callable[[], Pose]
 # How long a control request waits for the cycle thread before it is answered "busy".
 REQUEST_TIMEOUT_S = 5.0
+# Longest gap between two encoder readings whose travel odometry still takes (s).
+MAX_ODOMETRY_GAP_S = 600.0
 # Spacing of the map's wall points the governor checks (m): below the lateral margin.
 WALL_SAMPLE_M = 0.02
 
@@ -199,7 +201,9 @@ class Daemon:
             FaultSettings(f.max_consecutive_failures, f.sonar_max_age_s, f.sweep_stall_cycles),
             sensor_count=len(self.chair.sensors),
         )
-        self.odometry = Odometry(self.chair.counts_per_m, self.chair.drive.track_m)
+        # A CB405 that was silent for a while but not reset still counted the wheels:
+        # keep that travel (a reset shows as TICK_MS going back, a delta of ~2^32 ms).
+        self.odometry = Odometry(self.chair.counts_per_m, self.chair.drive.track_m, max_dt_s=MAX_ODOMETRY_GAP_S)
         self.localiser = Localiser(config, self.chair, self.building)
         self.pose_known = False
         self.odom_pose: np.ndarray | None = None
@@ -223,6 +227,7 @@ class Daemon:
         self._cycle_thread: int | None = None
         self._loop_running = False
         self._needs_recheck: set[str] = set()
+        self._last_tick: dict[str, int] = {}
         self.shutdown_done = False
 
     # ------------------------------------------------------------------ start
@@ -464,6 +469,7 @@ class Daemon:
         assert self.cb405 is not None
         self.governor.reset(*self.last_wheel)
         try:
+            self._configure_cb405()  # whatever happened to the board since (a reset), drive with our limits
             self.cb405.set_mode(Mode.AUTO)
         except LinkError as exc:
             self.modes.fail(f"cannot set MODE = AUTO: {exc}")
@@ -526,6 +532,25 @@ class Daemon:
             self.monitor.failures[name] = 0
             log.info("board_recovered", board=name)
 
+    def _check_reset(self, board: str, tick_ms: int) -> None:
+        """A board whose TICK_MS went back was reset: its holding registers are the reset values."""
+        last = self._last_tick.get(board)
+        self._last_tick[board] = tick_ms
+        if last is None or tick_ms >= last or last - tick_ms > 0x80000000:  # forward, or a wrap of the u32
+            return
+        log.warning("board_reset_seen", board=board, tick_ms=tick_ms, before_ms=last)
+        try:
+            if board == "cb405":
+                if not self.modes.driving:
+                    self._board_stop()
+                self._configure_cb405()
+            else:
+                self._configure_pic()
+                self.monitor.reset_sonar()
+        except LinkError as exc:
+            self._needs_recheck.add(board)
+            log.warning("board_reconfigure_failed", board=board, error=str(exc))
+
     def run_cycle(self) -> CycleRecord:
         """One control period's work (without the wait). Never raises for a fault: it records it."""
         assert self.timer is not None and self.cb405 is not None
@@ -561,7 +586,10 @@ class Daemon:
         self.monitor.link_result("cb405", cb_in is not None)
         self.monitor.link_result("pic", pic_in is not None)
         if cb_in is not None:
+            self._check_reset("cb405", cb_in.tick_ms)
             self.last_cb405 = cb_in
+        if pic_in is not None:
+            self._check_reset("pic", pic_in.tick_ms)
         ranges = self.last_ranges
         if pic_in is not None:
             self.last_pic = pic_in
