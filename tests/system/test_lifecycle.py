@@ -207,3 +207,14 @@ def test_a_late_cycle_skips_to_the_next_deadline_without_a_burst(tmp_path: Path)
         assert daemon.timer.stats.overruns == 1 and daemon.timer.stats.skipped == 2
     finally:
         run.finish()
+
+
+def test_fuzzy_subcommand_is_dispatched(capsys: pytest.CaptureFixture[str]) -> None:
+    assert cli.main(["fuzzy", "eval", "seek", "--d", "2.0", "--phi", "0.0"]) == 0
+    out = capsys.readouterr().out
+    assert "Vd" in out and "Vg" in out
+
+
+def test_fast_without_emulate_is_refused(capsys: pytest.CaptureFixture[str]) -> None:
+    assert cli.main(["--fast"]) == 2
+    assert "--emulate" in capsys.readouterr().err
