@@ -92,7 +92,7 @@ class Chair:
         if not (math.isfinite(left_m_s) and math.isfinite(right_m_s)):
             raise ValueError(f"wheel speeds must be finite, got ({left_m_s}, {right_m_s})")
         self.wheel_m_s = (left_m_s, right_m_s)
-        if dt == 0.0:
+        if dt == 0.0 or (left_m_s == 0.0 and right_m_s == 0.0):
             return self._pose
         omega_l = left_m_s / self.radius_cfg_m
         omega_r = right_m_s / self.radius_cfg_m

@@ -55,6 +55,8 @@ class Surfaces:
     ny: np.ndarray
     diffuse: np.ndarray  # True for edge points: heard at any incidence
     reflector_names: tuple[str, ...]
+    p1: np.ndarray  # (2, R): rows x1, y1 (the same numbers as x1, y1)
+    p2: np.ndarray  # (2, R): rows x2, y2
 
     @property
     def count(self) -> int:
@@ -109,6 +111,8 @@ def build_surfaces(
         np.concatenate([deltas[:, 0] / length, zeros]),
         np.concatenate([np.zeros(len(seg), dtype=bool), np.ones(k, dtype=bool)]),
         names + tuple(point_names),
+        np.stack([np.concatenate([seg[:, 0], edges[:, 0]]), np.concatenate([seg[:, 1], edges[:, 1]])]),
+        np.stack([np.concatenate([seg[:, 2], edges[:, 0]]), np.concatenate([seg[:, 3], edges[:, 1]])]),
     )
 
 
@@ -173,24 +177,24 @@ def cone_echo(
     # that can vanish gets 1 added where it does, and the masks make that
     # value irrelevant.
     if len(surfaces.x1):
-        ex1 = surfaces.x1 - apex_x
-        ey1 = surfaces.y1 - apex_y
-        ex2 = surfaces.x2 - apex_x
-        ey2 = surfaces.y2 - apex_y
-        l1 = ex1 * la + ey1 * lb
-        l2 = ex2 * la + ey2 * lb
-        r1 = ex1 * ra + ey1 * rb
-        r2 = ex2 * ra + ey2 * rb
+        # Both ends of every reflector relative to the apex, as (2, R) rows of
+        # x and y, and both cone tests at both ends by one product each.
+        apex = np.array([[apex_x], [apex_y]])
+        tests = np.array([[la, lb], [ra, rb]])
+        e1 = surfaces.p1 - apex
+        s1 = tests @ e1  # rows: left test, right test at p1
+        s2 = tests @ (surfaces.p2 - apex)
+        ex1, ey1 = e1[0], e1[1]
         # p(t) = p1 + t (p2 - p1) is inside the cone for t in [lo, hi].
         # With both ends outside the same boundary the "crossing" lies
-        # outside [0, 1] (or is the negative l1 itself when l1 = l2, e.g.
-        # an edge point), so that lo > hi.
-        span_l = l1 - l2
-        span_r = r1 - r2
-        tl = l1 / (span_l + (span_l == 0.0))
-        tr = r1 / (span_r + (span_r == 0.0))
-        lo = np.fmax(np.fmax((l1 < 0.0) * tl, (r1 < 0.0) * tr), 0.0)
-        hi = np.fmin(np.fmin(1.0 - (l2 < 0.0) * (1.0 - tl), 1.0 - (r2 < 0.0) * (1.0 - tr)), 1.0)
+        # outside [0, 1] (or is the negative test value itself when it is the
+        # same at both ends, e.g. an edge point), so that lo > hi.
+        span = s1 - s2
+        crossing = s1 / (span + (span == 0.0))
+        enter = (s1 < 0.0) * crossing
+        leave = 1.0 - (s2 < 0.0) * (1.0 - crossing)
+        lo = np.fmax(np.fmax(enter[0], enter[1]), 0.0)
+        hi = np.fmin(np.fmin(leave[0], leave[1]), 1.0)
         dx, dy = surfaces.dx, surfaces.dy
         # The nearest point of the in-cone part: the foot of the perpendicular,
         # clamped (an edge point's foot is 0: the point itself).

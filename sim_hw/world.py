@@ -64,6 +64,8 @@ class World:
         self.surfaces = world_surfaces(world_map, unmapped)
         fp = chair_spec.footprint
         self.footprint = Footprint(fp.length - fp.axle_to_back, fp.axle_to_back, fp.width / 2.0)
+        # Any footprint point moves at most |translation| + reach * |rotation|.
+        self._reach_m = self.footprint.reach
         self.chair = Chair(
             chair_spec,
             Pose(*start_pose),
@@ -117,9 +119,10 @@ class World:
         """
         before = self.chair.pose
         after = self.chair.step(dt, wheels[0], wheels[1])
+        if after is before:  # standing still (or dt = 0)
+            return
         dtheta = abs(math.remainder(after.theta - before.theta, 2.0 * math.pi))
-        moved = math.hypot(after.x - before.x, after.y - before.y) + self.footprint.reach * dtheta
-        self._budget_m -= moved
+        self._budget_m -= math.hypot(after.x - before.x, after.y - before.y) + self._reach_m * dtheta
         if self._budget_m <= 0.0:
             self._check_collision()
 
