@@ -47,17 +47,13 @@ DETECTION = {
     "sensor_dead": (True, 0),
 }
 
-_LOST_TRAVEL = (
-    "BUG wheelchaird/odometry.py Odometry.update (max_dt_s = 5.0) with wheelchaird/daemon.py: the encoder "
-    "counts over a CB405 outage of >= 5 s are thrown away (dt > max_dt_s -> valid=False) although the board "
-    "was not reset, and the identity reads of the recovery do not feed the odometry; the estimate stays "
-    "behind by the chair's blind coast-down (0.5 m) and the EKF's gated range rows never pull it back: "
-)
 KNOWN_BUGS = {
-    "cb405-unplug-approaching-wall": _LOST_TRAVEL + "after resume the governor checks the map's walls at the "
-    "wrong pose and the chair hits walls[3] (the partition) at t = 58.0 s",
-    "cb405-silent-in-door": _LOST_TRAVEL + "the daemon reports 'arrived' with the chair 0.36 m from the goal",
-    "cb405-noise-in-door": _LOST_TRAVEL + "the daemon reports 'arrived' with the chair 0.45 m from the goal",
+    "cb405-unplug-approaching-wall": (
+        "BUG (liveness, wheelchaird/daemon.py + governor/avoid): the CB405 cable is pulled at 0.25 m/s 2 s "
+        "before the partition; the board's own watchdog (1.6 s) and ramp (1 s) let it coast 0.5 m blind to "
+        "0.10 m of walls[3] (no collision); after recovery and resume the chair stays parked in avoid (the "
+        "governor stops every command, 'obstacle within the stopping travel') and never reaches the goal"
+    ),
     "cb405-reset-in-door": (
         "BUG wheelchaird/daemon.py _recover: a CB405 reset is faulted ('left AUTO by itself') but the board "
         "is never re-checked or re-configured, so after resume it drives with its reset WATCHDOG_MS = 1500 "
