@@ -225,6 +225,7 @@ class Daemon:
         self._lock = threading.Lock()
         self._snapshot: dict[str, Any] = {"mode": "idle"}
         self._cycle_thread: int | None = None
+        self._owner = threading.get_ident()  # the thread that starts, runs and stops the daemon
         self._loop_running = False
         self._needs_recheck: set[str] = set()
         self._last_tick: dict[str, int] = {}
@@ -336,8 +337,12 @@ class Daemon:
         if cmd == "status":
             return self.status()
         item = Request(cmd, args)
-        if not self._loop_running or threading.get_ident() == self._cycle_thread:
+        me = threading.get_ident()
+        if (self._loop_running and me == self._cycle_thread) or (not self._loop_running and me == self._owner):
             self._execute(item)
+        elif not self._loop_running:
+            # another thread (the socket) while the daemon starts or stops: the links are busy
+            return _refuse("the daemon is not cycling (starting or stopping): try again")
         else:
             self._requests.put(item)
             self._wake.set()

@@ -21,13 +21,14 @@ def config(**faults: Any) -> DaemonConfig:
     return cfg
 
 
-def bench_scenario(tmp_path: Path, events: str = "", *, time_limit: float = 120.0, name: str = "bench") -> Path:
+def bench_scenario(tmp_path: Path, events: str = "", *, time_limit: float = 120.0, name: str = "bench",
+                   goal_x: float = 3.0) -> Path:
     """The open room, 3 m straight ahead, with the given [[events]] TOML appended."""
     text = f"""
 name = "{name}"
 map = "{MAPS / 'open-room.toml'}"
 start = {{ x = 0.0, y = 0.0, theta = 0.0 }}
-goal = {{ x = 3.0, y = 0.0 }}
+goal = {{ x = {goal_x}, y = 0.0 }}
 time_limit = {time_limit}
 seed = 7
 [noise]

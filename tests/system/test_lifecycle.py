@@ -64,28 +64,28 @@ def test_command_sequence_increments(tmp_path: Path) -> None:
 
 
 def test_stop_request_acts_before_the_next_deadline(tmp_path: Path) -> None:
-    run = start(bench_scenario(tmp_path))
+    run = start(bench_scenario(tmp_path, goal_x=5.5))
     daemon = run.daemon
     try:
-        result: dict = {}
-        records = []
-
-        def loop() -> None:
-            daemon.run(until=lambda r: records.append(r) or len(records) >= 40)
-
-        thread = threading.Thread(target=loop)
+        records: list = []
+        done = threading.Event()
+        thread = threading.Thread(target=lambda: daemon.run(until=lambda r: records.append(r) or done.is_set()))
         thread.start()
-        while len(records) < 4 and thread.is_alive():
-            threading.Event().wait(0.001)
-        result = daemon.submit("stop")
+        while len(records) < 3 and thread.is_alive():
+            threading.Event().wait(0.0005)
+        result = daemon.submit("stop")  # from this thread, while the cycle thread runs
         stopped_at = run.emulator.now()
-        daemon.request_shutdown()
+        mode_then = run.emulator.cb405.mode
+        done.set()
         thread.join(30)
         assert result["ok"] and result["mode"] == "stopped"
-        # the board got MODE = STOP while the cycle was waiting, not at a later cycle
-        assert run.emulator.cb405.mode == Mode.STOP
-        later = [r for r in records if r.t > stopped_at]
-        assert len(later) <= 1
+        assert mode_then == Mode.STOP  # acted before the reply, not at a later cycle
+        before = [r for r in records if r.t <= stopped_at]
+        assert before[-1].mode == "seek"  # it was driving
+        # between two cycles: the wake-up cut the wait short, mid-period
+        assert stopped_at - before[-1].t < daemon.period_s
+        after = [r for r in records if r.t > stopped_at]
+        assert all(r.mode == "stopped" and r.cmd == [0.0, 0.0] for r in after)
     finally:
         run.finish()
 
