@@ -64,14 +64,17 @@ class StartError(RuntimeError):
 
 
 def _default_cpu_clock() -> Callable[[], float]:
-    """CPU-time-like seconds from wheelchaird.clock (the only module that reads time.*)."""
+    """A real-time stopwatch for compute_ms, from wheelchaird.clock (the only module that reads time.*).
+
+    Not the daemon's clock: under lock-step emulation that one is virtual and
+    stands still while the cycle computes.
+    """
     from wheelchaird import clock as clock_module
 
-    for name in ("perf_counter", "perf_counter_s", "cpu_clock"):
-        candidate = getattr(clock_module, name, None)
-        if callable(candidate):
-            return candidate
-    return lambda: 0.0  # no measuring clock available: compute_ms reads 0
+    perf = getattr(clock_module, "perf_counter", None)
+    if callable(perf):
+        return perf
+    return clock_module.MonotonicClock().now
 
 
 @dataclass
