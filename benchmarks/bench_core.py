@@ -49,12 +49,13 @@ def bench(chair_map: MapModel, cycles: int) -> dict[str, list[float]]:
     goal = (5.0, 3.0)
     rng = np.random.default_rng(1)
     noise = rng.normal(0.0, 0.01, size=(cycles, len(ranges)))
-    times: dict[str, list[float]] = {"total": [], "controllers+switch": [], "predict": [], "update": []}
+    times: dict[str, list[float]] = {"total": [], "total_cpu": [], "controllers+switch": [], "predict": [], "update": []}
     used = 0
     for k in range(cycles):
         if k % 50 == 0:
             ekf.reset(pose0)  # stay where four rows are visible
         z = [None if r is None else r + noise[k, i] for i, r in enumerate(ranges)]
+        c0 = time.thread_time_ns()
         t0 = time.perf_counter()
         mode = switch.update(z[:3])
         d, phi = goal_polar(tuple(ekf.pose), goal)
@@ -66,7 +67,9 @@ def bench(chair_map: MapModel, cycles: int) -> dict[str, list[float]]:
         t2 = time.perf_counter()
         rep = ekf.update_ranges(z)
         t3 = time.perf_counter()
+        c3 = time.thread_time_ns()
         used += len(rep.used)
+        times["total_cpu"].append((c3 - c0) * 1e-6)
         assert math.isfinite(cmd[0])
         times["total"].append((t3 - t0) * 1e3)
         times["controllers+switch"].append((t1 - t0) * 1e3)
@@ -91,11 +94,12 @@ def main() -> None:
         bench(m, 500)  # warm-up
         t = bench(m, args.cycles)
         print(f"{label}: {len(m.segments())} segments, {t['rows_per_cycle'][0]:.2f} sonar rows used per cycle")
-        for stage in ("total", "controllers+switch", "predict", "update"):
+        for stage in ("total", "total_cpu", "controllers+switch", "predict", "update"):
             xs = t[stage]
             print(
                 f"  {stage:<20} p50 {statistics.median(xs):.4f} ms  p99 {_pct(xs, 99):.4f} ms  max {max(xs):.3f} ms"
             )
+    print("total = wall time; total_cpu = this thread's CPU time (immune to preemption by other processes)")
     print("target: total p99 < 0.25 ms")
 
 

@@ -253,7 +253,14 @@ class Ekf:
         self._seg_list = [tuple(float(v) for v in row) for row in seg]
         self._seg_len_list = [float(v) for v in self._seg_len]
         self._plane_id_row = self._plane_id[None, :]
-        self._sensor_idx = np.arange(len(self._mounts))
+        shape = (len(self._mounts), len(seg))
+        self._zeros = np.zeros(shape)
+        self._ones = np.ones(shape)
+        self._eps = np.full(shape, 1e-300)
+        self._false = np.zeros(shape, dtype=bool)
+        self._k_full = np.broadcast_to(self._tan_half, shape).copy()
+        self._max_range_full = np.broadcast_to(self._max_range, shape).copy()
+        self._hidden_full = np.full(shape, _HIDDEN)
         self._p0_c = (seg[:, 0] + 1j * seg[:, 1])[None, :]
         self._p1_c = (seg[:, 2] + 1j * seg[:, 3])[None, :]
         self._inv_len2 = 1.0 / np.maximum(self._seg_len, 1e-12) ** 2
@@ -409,30 +416,36 @@ class Ekf:
         e0 = (self._p0_c - sens) * back  # (S, N)
         e1 = (self._p1_c - sens) * back
         u0, w0, u1, w1 = e0.real, e0.imag, e1.real, e1.imag
-        k = self._tan_half
         # The part t in [lo, hi] of each segment inside the cone |w| <= k u,
-        # from the two edge constraints g(t) = g0 + t (g1 - g0) >= 0. Written
-        # with masks-as-numbers instead of np.where / errstate: those cost
-        # more than all the arithmetic at this size.
-        ku0, ku1 = k * u0, k * u1
-        la, lb = ku0 - w0, ku1 - w1  # >= 0: right of the left edge ray
-        ra, rb = ku0 + w0, ku1 + w1  # >= 0: left of the right edge ray
-        dl, dr = la - lb, ra - rb
-        tl = la / (dl + (dl == 0.0))  # used only where the signs differ, so dl != 0 there
-        tr = ra / (dr + (dr == 0.0))
-        lo = np.maximum(np.maximum((la < 0.0) * tl, (ra < 0.0) * tr), 0.0)
-        hi = np.minimum(np.minimum(1.0 - (lb < 0.0) * (1.0 - tl), 1.0 - (rb < 0.0) * (1.0 - tr)), 1.0)
+        # from the two edge constraints g(t) = g0 + t (g1 - g0) >= 0: a
+        # constraint whose sign changes along the segment cuts it at
+        # t* = g0 / (g0 - g1). Written with max(±g, 0) so that no branch,
+        # mask or warning is needed, and every operand already has the full
+        # (sensors, segments) shape: at this size numpy's cost is per call,
+        # doubled for scalar or mixed-type operands.
+        zero, eps = self._zeros, self._eps
+        ku0, ku1 = self._k_full * u0, self._k_full * u1
+        lo = zero
+        hi = self._ones
+        hidden = self._false
+        for g0, g1 in ((ku0 - w0, ku1 - w1), (ku0 + w0, ku1 + w1)):
+            n0, p0 = np.maximum(-g0, zero), np.maximum(g0, zero)
+            n1, p1 = np.maximum(-g1, zero), np.maximum(g1, zero)
+            lo = np.maximum(lo, n0 / (n0 + p1 + eps))  # g0 < 0 <= g1: enters the cone at t*
+            hi = np.minimum(hi, self._ones - n1 / (n1 + p0 + eps))  # g0 >= 0 > g1: leaves at t*
+            hidden = hidden | ((p0 + p1) == zero)  # both ends outside this edge
         d = e1 - e0
         tf = -(u0 * d.real + w0 * d.imag) * self._inv_len2
         dist = np.abs(e0 + np.minimum(np.maximum(tf, lo), hi) * d)
-        hidden = (np.maximum(la, lb) < 0.0) | (np.maximum(ra, rb) < 0.0) | (lo > hi) | (dist > self._max_range)
-        dist = dist + hidden * _HIDDEN
+        hidden = hidden | (lo > hi) | (dist > self._max_range_full)
+        dist = dist + hidden * self._hidden_full
         # Nearest surface of each sensor, and the nearest one on any other line.
         near = dist.argmin(axis=1)
-        r1s = dist[self._sensor_idx, near]
         same_line = self._plane_id_row == self._plane_id[near][:, None]
-        r2s = (dist + same_line * _HIDDEN).min(axis=1)
-        near_l, r1_l, r2_l = near.tolist(), r1s.tolist(), r2s.tolist()
+        r2_l = (dist + same_line * self._hidden_full).min(axis=1).tolist()
+        near_l = near.tolist()
+        dist_l = dist.tolist()
+        r1_l = [row[j] for row, j in zip(dist_l, near_l)]
         xi = [[v.real] for v in sens[:, 0].tolist()]
         yi = [[v.imag] for v in sens[:, 0].tolist()]
         hd = [[th + m[2]] for m in self._mounts]
