@@ -25,6 +25,7 @@ def test_straight_path_in_free_space_has_ratio_one(tmp_path: Path, big_room: Pat
     assert m.collisions == 0
     assert m.min_clearance_m == pytest.approx(10.0 - 5.8)  # the nose, 0.8 m ahead of x = 5, to the wall at 10
     assert m.time_to_goal_s == pytest.approx(40.0)
+    assert m.goal_miss_m == pytest.approx(0.0)  # the hand-made goal is the last true point
     assert m.ekf_rmse_m == 0.0 and m.odom_final_error_m == 0.0
 
 
@@ -74,6 +75,7 @@ def test_rmse_and_final_error_of_known_offsets(tmp_path: Path, big_room: Path) -
     m = metrics_from_file(write_telemetry(tmp_path / "run.jsonl", truth, pose=pose, odom=odom, scenario=str(big_room)))
     assert m.ekf_rmse_m == pytest.approx(0.5)
     assert m.ekf_final_error_m == pytest.approx(0.5)
+    assert m.goal_miss_m == pytest.approx(0.0)  # measured from the truth, not from the offset EKF
     assert m.odom_rmse_m == pytest.approx(math.sqrt(np.mean(np.linspace(0.0, 1.0, 21) ** 2)))
     assert m.odom_final_error_m == pytest.approx(1.0)
 

@@ -18,7 +18,7 @@ def run(scenario: str, seed: int, **figures: object) -> RunMetrics:
     base = RunMetrics(
         scenario=scenario, seed=seed, telemetry=f"{scenario}-{seed}.jsonl", result="arrived", reason="",
         cycles=100, sim_time_s=100.0, time_to_goal_s=100.0, path_source="truth", path_length_m=10.0,
-        shortest_path_m=9.0, path_length_ratio=10.0 / 9.0, min_clearance_m=0.3, collisions=0,
+        shortest_path_m=9.0, path_length_ratio=10.0 / 9.0, goal_miss_m=0.1, min_clearance_m=0.3, collisions=0,
         ekf_rmse_m=0.05, ekf_final_error_m=0.06, odom_rmse_m=0.2, odom_final_error_m=0.4, mean_nees=3.0,
         compute_ms_p99=0.2, latency_ms_p50=40.0,
     )

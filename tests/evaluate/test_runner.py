@@ -40,9 +40,10 @@ def test_parallel_runs_are_measured_and_repeatable(tmp_path: Path) -> None:
         assert m.cycles > 5 and m.path_source == "truth" and m.path_length_m > 0
         header = read_telemetry(job.telemetry).header
         assert tomllib.loads(Path(header["scenario"]).read_text())["seed"] == job.seed
-    # Lock-step: the same seed is the same run, to the last figure.
+    # Lock-step: the same seed is the same run, to the last figure (but the
+    # compute time, which is the host's wall clock and is meant to vary).
     again = run_job(replace(jobs[0], telemetry=tmp_path / "again.jsonl"))
-    assert replace(again, telemetry="") == replace(runs[0], telemetry="")
+    assert replace(again, telemetry="", compute_ms_p99=None) == replace(runs[0], telemetry="", compute_ms_p99=None)
 
 
 def test_a_run_that_cannot_start_is_an_error_row(tmp_path: Path) -> None:

@@ -11,6 +11,9 @@ Definitions (each a field of `RunMetrics`; None when the telemetry lacks what it
   between the same two points (where the run began and where it ended), for
   the disc inscribed in the footprint (`planner`: a lower bound, so the ratio
   is honest: 1 is perfect, never better).
+- `goal_miss_m`: how far the true (else EKF) position ended from the goal of
+  the last cycle that had one: an `arrived` is the EKF's judgement, this is
+  where the chair really stopped.
 - `min_clearance_m`: the least distance between the footprint and any
   surface (walls, known polygons, unmapped obstacles), over the true poses
   and between them (interpolated so that no corner moves more than 2 cm
@@ -69,6 +72,7 @@ class RunMetrics:
     path_length_m: float | None
     shortest_path_m: float | None
     path_length_ratio: float | None
+    goal_miss_m: float | None
     min_clearance_m: float | None
     collisions: int
     ekf_rmse_m: float | None
@@ -221,6 +225,12 @@ def compute_metrics(
         else:
             notes.append(plan.reason)
 
+    goal_miss = None
+    if trace.goal is not None and ok.any():
+        with_goal = np.flatnonzero(np.all(np.isfinite(trace.goal), axis=1))
+        if len(with_goal):
+            goal_miss = float(np.hypot(*(driven[ok][-1, :2] - trace.goal[with_goal[-1]])))
+
     min_clearance = None
     collisions = 0
     if trace.truth is not None:
@@ -254,6 +264,7 @@ def compute_metrics(
         path_length_m=length,
         shortest_path_m=shortest,
         path_length_ratio=ratio,
+        goal_miss_m=goal_miss,
         min_clearance_m=min_clearance,
         collisions=collisions,
         ekf_rmse_m=ekf_rmse,

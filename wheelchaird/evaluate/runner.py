@@ -142,6 +142,7 @@ def error_metrics(job: Job, reason: str) -> RunMetrics:
         path_length_m=None,
         shortest_path_m=None,
         path_length_ratio=None,
+        goal_miss_m=None,
         min_clearance_m=None,
         collisions=0,
         ekf_rmse_m=None,
