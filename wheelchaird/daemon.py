@@ -228,7 +228,8 @@ class Daemon:
         self._lock = threading.Lock()
         self._snapshot: dict[str, Any] = {"mode": "idle"}
         self._cycle_thread: int | None = None
-        self._owner = threading.get_ident()  # the thread that starts, runs and stops the daemon
+        # Held while anything talks to the boards: start, a cycle, a request, shutdown.
+        self._busy = threading.RLock()
         self._loop_running = False
         self._needs_recheck: set[str] = set()
         self._last_tick: dict[str, int] = {}
@@ -244,6 +245,10 @@ class Daemon:
 
     def start(self) -> None:
         """Open both ports, check the boards, put the CB405 in STOP with zero setpoints, configure it."""
+        with self._busy:
+            self._start()
+
+    def _start(self) -> None:
         try:
             self.cb405 = Cb405Client(self._link("cb405"))
             self.pic = PicClient(self._link("pic"))
@@ -341,11 +346,11 @@ class Daemon:
             return self.status()
         item = Request(cmd, args)
         me = threading.get_ident()
-        if (self._loop_running and me == self._cycle_thread) or (not self._loop_running and me == self._owner):
-            self._execute(item)
-        elif not self._loop_running:
-            # another thread (the socket) while the daemon starts or stops: the links are busy
-            return _refuse("the daemon is not cycling (starting or stopping): try again")
+        if not self._loop_running or me == self._cycle_thread:
+            # nobody cycles (a test or the emulate wiring steps the daemon itself): run it
+            # here, serialised with start, the cycles and shutdown by the links' lock
+            with self._busy:
+                self._execute(item)
         else:
             self._requests.put(item)
             self._wake.set()
@@ -355,6 +360,10 @@ class Daemon:
         return item.reply
 
     def _drain_requests(self) -> None:
+        with self._busy:
+            self._drain()
+
+    def _drain(self) -> None:
         while True:
             try:
                 item = self._requests.get_nowait()
@@ -561,6 +570,10 @@ class Daemon:
 
     def run_cycle(self) -> CycleRecord:
         """One control period's work (without the wait). Never raises for a fault: it records it."""
+        with self._busy:
+            return self._run_cycle()
+
+    def _run_cycle(self) -> CycleRecord:
         assert self.timer is not None and self.cb405 is not None
         k = self.timer.k
         t_start = self.clock.now()
@@ -783,6 +796,10 @@ class Daemon:
 
     def shutdown(self) -> None:
         """Zero command, MODE = STOP, ports closed. Idempotent."""
+        with self._busy:
+            self._shutdown()
+
+    def _shutdown(self) -> None:
         if self.shutdown_done:
             return
         self.shutdown_done = True
