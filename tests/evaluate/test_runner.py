@@ -69,3 +69,17 @@ def test_cli_run_refuses_a_bad_scenario(tmp_path: Path, capsys: pytest.CaptureFi
     assert main(["run", str(bad), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
     assert "bad.toml" in err and "start" in err
+
+
+def test_seed_copy_keeps_arrays_and_tables_intact(tmp_path: Path) -> None:
+    (tmp_path / "m.toml").write_text('walls = [[[0.0, 0.0], [4.0, 0.0]]]\n')
+    original = tmp_path / "s.toml"
+    original.write_text(
+        'name = "multi"\nmap = "m.toml"\nstart = { x = 1.0, y = 1.0, theta = 0.0 }\n'
+        "extra = [\n  [1, 2],\n  [3, 4],\n]\n"
+        'goal = { x = 2.0, y = 1.0 }\ntime_limit = 10.0\nseed = 3\n'
+        '[[unmapped]]\nname = "box"\npolygon = [[1.5, 1.5], [1.8, 1.5], [1.8, 1.8]]\n'
+    )
+    data = tomllib.loads(scenario_with_seed(original, 4, tmp_path / "out").read_text())
+    assert data["seed"] == 4 and data["extra"] == [[1, 2], [3, 4]]
+    assert data["unmapped"][0]["name"] == "box" and data["goal"] == {"x": 2.0, "y": 1.0}

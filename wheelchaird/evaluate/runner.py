@@ -66,6 +66,10 @@ def plan_jobs(
     return jobs
 
 
+# A TOML table header on its own line ([noise], [[unmapped]]), not an array's row.
+_TABLE_HEADER = re.compile(r"^\s*\[\[?\s*[A-Za-z0-9_.\-\"' ]+\s*\]\]?\s*(#.*)?$")
+
+
 @lru_cache(maxsize=8)
 def _world(scenario: Path) -> Scene:
     return scene_from_files(scenario_path=scenario)
@@ -87,7 +91,7 @@ def scenario_with_seed(scenario: Path, seed: int, out_dir: Path) -> Path:
     if spec.seed == seed:
         return scenario
     lines = scenario.read_text().splitlines()
-    top = next((i for i, line in enumerate(lines) if re.match(r"\s*\[", line)), len(lines))
+    top = next((i for i, line in enumerate(lines) if _TABLE_HEADER.match(line)), len(lines))
     head = [line for line in lines[:top] if not re.match(r"\s*(seed|map)\s*=", line)]
     head += [f"seed = {seed}", f"map = {json.dumps(str(map_path))}"]
     copy = out_dir / "scenarios" / f"{scenario.stem}-seed{seed}.toml"
