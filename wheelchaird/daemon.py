@@ -436,7 +436,7 @@ class Daemon:
         if not ok:
             return _refuse(why)
         self._leave_driving()
-        return {"ok": True, "mode": self.modes.mode}
+        return {"ok": True, "mode": self.modes.mode, "t": self.clock.now()}
 
     def manual(self) -> dict[str, Any]:
         """Hand the chair to the joystick: MODE = MANUAL."""

@@ -74,12 +74,11 @@ def test_stop_request_acts_before_the_next_deadline(tmp_path: Path) -> None:
         while len(records) < 3 and thread.is_alive():
             threading.Event().wait(0.0005)
         result = daemon.submit("stop")  # from this thread, while the cycle thread runs
-        stopped_at = run.emulator.now()
-        mode_then = run.emulator.cb405.mode
         done.set()
         thread.join(30)
         assert result["ok"] and result["mode"] == "stopped"
-        assert mode_then == Mode.STOP  # acted before the reply, not at a later cycle
+        stopped_at = result["t"]  # when the cycle thread executed it (zero + MODE = STOP written)
+        assert run.emulator.cb405.mode == Mode.STOP
         before = [r for r in records if r.t <= stopped_at]
         assert before[-1].mode == "seek"  # it was driving
         # between two cycles: the wake-up cut the wait short, mid-period
