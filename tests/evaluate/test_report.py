@@ -75,6 +75,9 @@ def test_compare_says_what_got_better_and_worse(tmp_path: Path, capsys: pytest.C
     assert "better median_time_to_goal_s: 200.000 -> 150.000 (-25.0%)" in out
     assert "worse  median_min_clearance_m" in out
     assert "gone: only in" in out
+    args = ["compare", str(tmp_path / "A" / "report.json"), str(tmp_path / "B" / "report.json"), "--strict"]
+    assert main(args) == 1  # clearance got worse: a CI gate fails
+    assert main([args[0], args[1], args[1], "--strict"]) == 0  # a report against itself: nothing worse
 
 
 def test_compare_refuses_a_file_that_is_not_a_report(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

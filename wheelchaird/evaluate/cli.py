@@ -3,11 +3,12 @@
     wheelchair-eval run SCENARIO... [--seeds N] [--jobs J] [--out DIR] [--runs] [--plots] [--config FILE]
     wheelchair-eval metrics TELEMETRY... [--scenario FILE | --map FILE]
     wheelchair-eval plot TELEMETRY [-o FILE.png] [--scenario FILE | --map FILE]
-    wheelchair-eval compare A/report.json B/report.json
+    wheelchair-eval compare A/report.json B/report.json [--tolerance REL] [--strict]
     wheelchair-eval calibrate TELEMETRY [--skip SECONDS]
 
 Exit status: 0 when every run arrived without a collision (run), or the
-command did its work; 1 when some run failed; 2 on bad input (a file that
+command did its work; 1 when some run failed (run) or, with --strict,
+something got worse (compare); 2 on bad input (a file that
 cannot be read, a bad option), with the file and the problem on stderr.
 """
 
@@ -106,7 +107,13 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     from wheelchaird.evaluate.report import compare_reports, format_comparison, load_report  # noqa: PLC0415
 
     a, b = load_report(args.a), load_report(args.b)
-    print(format_comparison(compare_reports(a, b, rel_tol=args.tolerance), str(args.a), str(args.b)))
+    comparisons = compare_reports(a, b, rel_tol=args.tolerance)
+    print(format_comparison(comparisons, str(args.a), str(args.b)))
+    if args.strict:  # for CI: a regression (or a scenario no longer run) fails the job
+        regressed = [c.scenario for c in comparisons if c.status == "only_a" or c.by_verdict("worse") or c.by_verdict("gone")]
+        if regressed:
+            print(f"wheelchair-eval compare: worse in {', '.join(regressed)}", file=sys.stderr)
+            return 1
     return 0
 
 
@@ -150,6 +157,7 @@ def _parser() -> argparse.ArgumentParser:
     compare.add_argument("a", type=Path, metavar="A/report.json")
     compare.add_argument("b", type=Path, metavar="B/report.json")
     compare.add_argument("--tolerance", type=float, default=0.02, help="relative change counted as no change")
+    compare.add_argument("--strict", action="store_true", help="exit 1 when any figure of any scenario got worse")
     compare.set_defaults(func=_cmd_compare)
 
     cal = sub.add_parser("calibrate", help="eq. 19-20: sensor noise from a still recording, as config values")
