@@ -56,6 +56,7 @@ def test_cli_run_writes_the_report(tmp_path: Path, capsys: pytest.CaptureFixture
     code = main(["run", str(STRAIGHT), "--seeds", "1", "--jobs", "1", "--out", str(tmp_path / "out"), "--plots"])
     report = json.loads((tmp_path / "out" / "report.json").read_text())
     assert len(report["runs"]) == 1
+    assert report["created"].endswith("Z") and len(report["source"]["commit"]) >= 7  # which code made it
     arrived = report["runs"][0]["result"] == "arrived" and report["runs"][0]["collisions"] == 0
     assert code == (0 if arrived else 1)
     assert "bench-straight" in capsys.readouterr().out

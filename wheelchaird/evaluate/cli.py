@@ -47,14 +47,21 @@ def _progress(stream: object) -> object:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    from wheelchaird.evaluate.clock import utc_now_iso  # noqa: PLC0415
     from wheelchaird.evaluate.report import build_report, format_table, write_report  # noqa: PLC0415
-    from wheelchaird.evaluate.runner import plan_jobs, run_jobs  # noqa: PLC0415
+    from wheelchaird.evaluate.runner import plan_jobs, run_jobs, source_version  # noqa: PLC0415
 
     jobs = plan_jobs(args.scenarios, args.seeds, args.out, args.config)
     workers = args.jobs or max(os.cpu_count() or 1, 1)
     print(f"{len(jobs)} runs ({len(args.scenarios)} scenarios x {args.seeds} seeds), {workers} processes", file=sys.stderr)
     runs = run_jobs(jobs, workers, progress=_progress(sys.stderr))  # type: ignore[arg-type]
-    report = build_report(runs, seeds=args.seeds, scenario_files=[str(Path(s).resolve()) for s in args.scenarios])
+    report = build_report(
+        runs,
+        created=utc_now_iso(),
+        source=source_version(),
+        seeds=args.seeds,
+        scenario_files=[str(Path(s).resolve()) for s in args.scenarios],
+    )
     json_path, csv_path = write_report(report, args.out)
     print(format_table(report, runs=args.runs))
     print(f"\nreport: {json_path}  {csv_path}")
@@ -108,6 +115,10 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
     a, b = load_report(args.a), load_report(args.b)
     comparisons = compare_reports(a, b, rel_tol=args.tolerance)
+    for label, report in ((args.a, a), (args.b, b)):
+        source = report.get("source") or {}
+        print(f"{label}: made {report.get('created', '?')} from commit {source.get('commit', '?')}"
+              + (" (with uncommitted changes)" if source.get("dirty") else ""))
     print(format_comparison(comparisons, str(args.a), str(args.b)))
     if args.strict:  # for CI: a regression (or a scenario no longer run) fails the job
         regressed = [c.scenario for c in comparisons if c.status == "only_a" or c.by_verdict("worse") or c.by_verdict("gone")]

@@ -14,6 +14,7 @@ import io
 import json
 import os
 import re
+import subprocess
 import sys
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -27,7 +28,11 @@ from wheelchaird.evaluate.planner import GridPlanner
 from wheelchaird.evaluate.scene import load_scenario_file, scene_from_files
 from wheelchaird.evaluate.trace import load_trace
 
-__all__ = ["Job", "error_metrics", "plan_jobs", "run_job", "run_jobs"]
+__all__ = ["Job", "error_metrics", "plan_jobs", "run_job", "run_jobs", "scenario_with_seed", "source_version"]
+
+ROOT = Path(__file__).resolve().parents[2]
+# What decides how a run goes: a change here without a commit makes the report unrepeatable.
+_SOURCES = ("wheelchaird", "sim_hw", "firmware_protocol", "config")
 
 
 @dataclass(frozen=True)
@@ -157,6 +162,22 @@ def error_metrics(job: Job, reason: str) -> RunMetrics:
         compute_ms_p99=None,
         latency_ms_p50=None,
     )
+
+
+def source_version() -> dict[str, object]:
+    """The git commit the runs were made from, and whether the code or configs differed from it."""
+    def git(*args: str) -> str | None:
+        try:
+            done = subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True, timeout=10, check=False)
+        except (OSError, subprocess.SubprocessError):
+            return None
+        return done.stdout.strip() if done.returncode == 0 else None
+
+    commit = git("rev-parse", "--short", "HEAD")
+    if commit is None:
+        return {"commit": None, "dirty": None}
+    status = git("status", "--porcelain", "--", *_SOURCES)
+    return {"commit": commit, "dirty": bool(status)}
 
 
 def run_jobs(
