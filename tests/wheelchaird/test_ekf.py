@@ -377,9 +377,7 @@ def test_monte_carlo_nees_is_inside_its_95_percent_band() -> None:
 
 
 @pytest.mark.slow
-def test_monte_carlo_nees_long(request: pytest.FixtureRequest) -> None:
-    if "slow" not in (request.config.getoption("markexpr") or ""):
-        pytest.skip("long Monte-Carlo run: select it with -m slow")
+def test_monte_carlo_nees_long() -> None:
     # With 200 runs the band is narrow (2.67..3.35) and the filter's slight
     # optimism shows: the time-averaged NEES is about 3.1 (docs/navigation.md).
     _nees_check(runs=200, steps=50, seed=12, min_inside=0.8)

@@ -159,25 +159,6 @@ def test_export_is_fll_that_evaluates_like_the_engine(
         assert theirs == pytest.approx(ours, abs=1e-9)
 
 
-@pytest.mark.parametrize("which", ["avoid", "seek"])
-def test_export_loads_in_fuzzylite_and_agrees(which: str) -> None:
-    fl = pytest.importorskip("fuzzylite")
-    rb = load_rulebase(ROOT / "config" / "fuzzy" / f"{which}.toml")
-    from wheelchaird.fuzzy import to_fll
-
-    engine = fl.FllImporter().from_string(to_fll(rb))
-    rng = np.random.default_rng(4)
-    for _ in range(300):
-        values = {}
-        for var in engine.input_variables:
-            values[var.name] = float(rng.uniform(-0.5, 4.0) if var.name != "phi" else rng.uniform(-math.pi, math.pi))
-            var.value = values[var.name]
-        engine.process()
-        ours = rb.evaluate(values)
-        for ov in engine.output_variables:
-            assert float(np.asarray(ov.value).item()) == pytest.approx(ours[ov.name], abs=1e-9)
-
-
 def test_avoid_controller_and_cli_share_the_rule_base(capsys: pytest.CaptureFixture[str]) -> None:
     avoid = AvoidController.from_config()
     assert main(["eval", "avoid", "--dl", "0.6", "--df", "0.4", "--dr", "1.2"]) == 0
