@@ -85,6 +85,9 @@ class GovernorResult:
 _ARC_SAMPLES = 9
 _TRAVEL_SAMPLES = 16
 _EPS_SPEED = 1e-4
+# Step and length of the simulated ramp (`Governor.ramp_trajectory`): 50 ms, at most 4 s.
+_RAMP_DT_S = 0.05
+_RAMP_MAX_STEPS = 80
 # Fractions of the commanded speed tried, fastest first, before the governor gives up and stops.
 _SCALES = (1.0, 0.75, 0.5, 0.3, 0.15)
 
@@ -200,6 +203,59 @@ class Governor:
         self.previous = (0.0, 0.0)
         return GovernorResult(0.0, 0.0, reason, stopped=True)
 
+    def ramp_trajectory(self, command: tuple[float, float]) -> np.ndarray:
+        """Poses (M x 3, body frame now) the chair really goes through: the wheels ramp at the
+        acceleration limit from the previous command (where the board's ramp has taken them by
+        now) towards `command` for one period, then brake to a stop."""
+        s = self.settings
+        a_step = s.max_accel_m_s2 * _RAMP_DT_S
+        track = self.region.track_m
+        vl, vr = self.previous
+        x = y = th = 0.0
+        poses = [(0.0, 0.0, 0.0)]
+        t = 0.0
+        for _ in range(_RAMP_MAX_STEPS):
+            target = command if t < s.period_s else (0.0, 0.0)
+            if t >= s.period_s and vl == 0.0 and vr == 0.0:
+                break
+            nl = min(max(target[0], vl - a_step), vl + a_step)
+            nr = min(max(target[1], vr - a_step), vr + a_step)
+            v = (vl + nl + vr + nr) / 4.0
+            w = ((vr + nr) - (vl + nl)) / (2.0 * track)
+            mid = th + 0.5 * w * _RAMP_DT_S
+            x += v * _RAMP_DT_S * math.cos(mid)
+            y += v * _RAMP_DT_S * math.sin(mid)
+            th += w * _RAMP_DT_S
+            poses.append((x, y, th))
+            vl, vr = nl, nr
+            t += _RAMP_DT_S
+        return np.array(poses)
+
+    def ramp_contact(self, command: tuple[float, float], points: np.ndarray) -> bool:
+        """Whether the footprint (widened by the margin) meets any point along `ramp_trajectory`."""
+        if not len(points):
+            return False
+        poses = self.ramp_trajectory(command)
+        c = np.cos(poses[:, 2])[:, None]
+        sn = np.sin(poses[:, 2])[:, None]
+        dx = points[None, :, 0] - poses[:, 0][:, None]
+        dy = points[None, :, 1] - poses[:, 1][:, None]
+        future = np.stack([c * dx + sn * dy, -sn * dx + c * dy], axis=-1)
+        # The margin all round here: the pose the walls are placed by is an estimate.
+        for margin in (0.0, self.settings.lateral_margin_m):
+            now = self._inside_all_round(points, margin)
+            if (self._inside_all_round(future, margin).any(axis=0) & ~now).any():
+                return True
+        return False
+
+    def _inside_all_round(self, points: np.ndarray, margin_m: float) -> np.ndarray:
+        fp = self.region.footprint
+        return (
+            (points[..., 0] >= fp.back_x - margin_m)
+            & (points[..., 0] <= fp.front_x + margin_m)
+            & (np.abs(points[..., 1]) <= fp.width / 2.0 + margin_m)
+        )
+
     def travel_m(self, left_m_s: float, right_m_s: float) -> float:
         """How far the fastest footprint point may go before the chair can have stopped:
         a period at this speed, then braking at the acceleration limit, plus the stop distance."""
@@ -248,6 +304,10 @@ class Governor:
         # remembered lies within the travel to the next decision plus braking.
         if max(abs(left_m_s), abs(right_m_s)) >= _EPS_SPEED:
             blocked: int | None = None
+            known = [echo_arc(m, r) for m, r in zip(self.sonars, ranges_m) if r is not None and r <= self._relevant_m]
+            if remembered is not None and len(remembered):
+                known.append(np.asarray(remembered, dtype=float).reshape(-1, 2))
+            points = np.concatenate(known) if known else np.zeros((0, 2))
             for scale in _SCALES:
                 l, r = left_m_s * scale, right_m_s * scale
                 travel = self.travel_m(l, r)
@@ -255,13 +315,16 @@ class Governor:
                 if blocked is None and remembered is not None and len(remembered):
                     if self.region.hits(l, r, remembered, travel).any():
                         blocked = -1
+                if blocked is None and self.ramp_contact((l, r), points):
+                    blocked = -2
                 if blocked is None:
                     if scale < 1.0:
                         reason = f"slowed to {scale:.0%} for an obstacle ahead"
                     left_m_s, right_m_s = l, r
                     break
             if blocked is not None:
-                which = "a remembered echo or wall" if blocked == -1 else f"sensor {blocked}"
+                which = {-1: "a remembered echo or wall", -2: "the ramp from the present motion"}.get(
+                    blocked, f"sensor {blocked}")
                 return self._zero(f"obstacle within the stopping travel ({which})")
         self.previous = (left_m_s, right_m_s)
         return GovernorResult(left_m_s, right_m_s, reason)

@@ -228,3 +228,16 @@ def test_echo_memory_forgets_points_out_of_reach() -> None:
     memory.update(0.0, (0.0, 0.0, 0.0), [0.5, None, None, None])
     memory.update(1.0, (10.0, 0.0, 0.0), [None, None, None, None])
     assert len(memory) == 0
+
+
+def test_the_ramp_from_the_present_motion_is_checked_not_only_the_commanded_motion() -> None:
+    # A point 0.1 m ahead of the front edge, on the centre line: a turn on the spot
+    # does not reach it, but a chair still rolling forward at 0.25 m/s does while its
+    # wheels ramp towards that turn.
+    ahead = np.array([[FOOTPRINT.front_x + 0.1, 0.0]])
+    at_rest = governor()
+    assert not at_rest.apply(-0.1, 0.1, FAR, ahead).stopped
+    rolling = governor()
+    rolling.reset(0.25, 0.25)
+    assert rolling.ramp_trajectory((0.0, 0.1))[-1][0] > 0.1  # it keeps going forward while braking
+    assert rolling.apply(-0.1, 0.1, FAR, ahead).stopped
