@@ -261,7 +261,9 @@ class Daemon:
             self._configure_pic()
         except LinkError as exc:
             self.close_ports()
-            raise StartError(str(exc)) from exc
+            board = getattr(exc, "board", None) or (exc.args[0] if exc.args else "?")
+            port = getattr(self.config.boards, str(board)).port if board in ("cb405", "pic") else "?"
+            raise StartError(f"{exc} (board {board} on port {port}: is it the right port, powered, plugged in?)") from exc
         self._await_first_sweep()
         inputs = self.cb405.read_inputs()
         self.last_cb405 = inputs

@@ -217,3 +217,26 @@ def test_fuzzy_subcommand_is_dispatched(capsys: pytest.CaptureFixture[str]) -> N
 def test_fast_without_emulate_is_refused(capsys: pytest.CaptureFixture[str]) -> None:
     assert cli.main(["--fast"]) == 2
     assert "--emulate" in capsys.readouterr().err
+
+
+def test_swapped_ports_fail_the_start_checks_with_the_board_id(tmp_path: Path) -> None:
+    from wheelchaird.daemon import StartError
+    from wheelchaird.emulate import EmulatedRun
+
+    from tests.system.harness import config
+
+    run = EmulatedRun(config(), bench_scenario(tmp_path), fast=True)
+    boards = run.config.boards
+    swapped = boards.model_copy(update={
+        "cb405": boards.cb405.model_copy(update={"port": boards.pic.port}),
+        "pic": boards.pic.model_copy(update={"port": boards.cb405.port}),
+    })
+    run.daemon.config = run.config.model_copy(update={"boards": swapped})
+    try:
+        # the PIC does not answer address 1 at all: a timeout that names the board and its port
+        with pytest.raises(StartError, match=r"no reply .*board cb405 on port sim://pic"):
+            run.daemon.start()
+        assert run.emulator.cb405.mode == Mode.STOP  # nothing was set to drive
+        assert not run.daemon.cb405.link.is_open
+    finally:
+        run.emulator.close()
