@@ -88,8 +88,8 @@ def _ellipse(cov_xy: np.ndarray, centre: np.ndarray, k_sigma: float = 2.0) -> np
 def _draw_scene(ax: Any, scene: Scene) -> None:
     from matplotlib.patches import Circle, Polygon  # noqa: PLC0415
 
-    for a, b in scene.walls:
-        ax.plot([a[0], b[0]], [a[1], b[1]], color="black", lw=2.0, solid_capstyle="butt")
+    for i, (a, b) in enumerate(scene.walls):
+        ax.plot([a[0], b[0]], [a[1], b[1]], color="black", lw=2.0, solid_capstyle="butt", label="walls" if i == 0 else None)
     for i, poly in enumerate(scene.polygons):
         ax.add_patch(Polygon(poly, closed=True, fc="#cccccc", ec="black", lw=1.0, label="known furniture" if i == 0 else None))
     label = "unmapped obstacle"
