@@ -38,6 +38,8 @@ def test_parallel_runs_are_measured_and_repeatable(tmp_path: Path) -> None:
         assert m.result in RESULTS, m.reason
         assert m.seed == job.seed and m.scenario == "bench-straight"
         assert m.cycles > 5 and m.path_source == "truth" and m.path_length_m > 0
+        # The reference is a lower bound: a real drive is never "shorter than shortest".
+        assert m.path_length_ratio is None or m.path_length_ratio >= 0.999
         header = read_telemetry(job.telemetry).header
         assert tomllib.loads(Path(header["scenario"]).read_text())["seed"] == job.seed
     # Lock-step: the same seed is the same run, to the last figure (but the
