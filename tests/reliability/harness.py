@@ -80,7 +80,7 @@ class Supervised:
     """An EmulatedRun stepped one cycle at a time, recorded; use as a context manager."""
 
     def __init__(self, scenario: Path | str, config: DaemonConfig | None = None, *, telemetry: bool = True,
-                 emulator_kwargs: dict[str, Any] | None = None) -> None:
+                 emulator_kwargs: dict[str, Any] | None = None, keep_history: bool = True) -> None:
         self._tmp = tempfile.TemporaryDirectory(prefix="wcd-rel-")
         tmp = Path(self._tmp.name)
         self.telemetry_path = tmp / "telemetry.jsonl" if telemetry else None
@@ -90,8 +90,12 @@ class Supervised:
         self.emulator = self.run.emulator
         self.daemon = self.run.daemon
         self.board = self.emulator.cb405
+        # keep_history=False (a soak): no per-cycle list, only the last step and a pruned index of commands
+        self.keep_history = keep_history
         self.sent: list[SentCommand] = []
+        self.sent_index: dict[tuple[int, int, int], float] = {}  # (seq, left, right) -> last time sent
         self.steps: list[Step] = []
+        self.last_step: Step | None = None
         self.requests: list[tuple[float, str, dict[str, Any]]] = []  # (t, cmd, reply)
         self.identifies = {"cb405": 0, "pic": 0}
         self._applied_seen = 0
@@ -112,7 +116,10 @@ class Supervised:
                 return data
             if isinstance(request, WriteMultipleRequest) and request.start == CMD_START and len(request.values) == 3:
                 left, right, seq = request.values
-                self.sent.append(SentCommand(t, seq, _signed(left), _signed(right)))
+                command = SentCommand(t, seq, _signed(left), _signed(right))
+                if self.keep_history:
+                    self.sent.append(command)
+                self.sent_index[(command.seq, command.left_mm_s, command.right_mm_s)] = t
         return data
 
     def _wrap_identify(self) -> None:
@@ -152,7 +159,9 @@ class Supervised:
             truth=self.emulator.true_pose(),
             health={name: str(info.get("health")) for name, info in boards.items()},
         )
-        self.steps.append(step)
+        if self.keep_history:
+            self.steps.append(step)
+        self.last_step = step
         return step
 
     def steps_until(self, t: float) -> list[Step]:
@@ -169,7 +178,7 @@ class Supervised:
 
     def drive_to_goal(self, limit_s: float) -> Step:
         """Cycle until arrived (or a hold, a collision, or limit_s); the last step."""
-        step = self.steps[-1] if self.steps else self.step()
+        step = self.last_step or self.step()
         while self.emulator.now() < limit_s and not self.emulator.collided:
             step = self.step()
             if step.mode == "arrived" or step.mode in HELD:
@@ -180,14 +189,18 @@ class Supervised:
     def telemetry(self) -> TelemetryRun:
         assert self.telemetry_path is not None and self.writer is not None
         if not self.writer.ended:
-            last = self.steps[-1] if self.steps else None
+            last = self.last_step
             result = "collision" if self.emulator.collided else "arrived" if last and last.mode == "arrived" else "stopped"
             self.writer.end(result, self.emulator.now(), "")
         self.writer.close()
         return read_telemetry(self.telemetry_path)
 
     def sent_set(self) -> set[tuple[int, int, int]]:
-        return {(c.seq, c.left_mm_s, c.right_mm_s) for c in self.sent}
+        return set(self.sent_index)
+
+    def prune_sent(self, older_than_s: float) -> None:
+        """Forget commands sent before `older_than_s` (CMD_SEQ wraps at 2^16: keep the window short)."""
+        self.sent_index = {key: t for key, t in self.sent_index.items() if t >= older_than_s}
 
     def close(self) -> None:
         self.server.close()

@@ -1,0 +1,332 @@
+"""The soak: many simulated hours in lock-step with random goals and random faults, every fault checked.
+
+`soak(hours, seed)` drives one daemon (the shipped config) through the emulate wiring in the cluttered
+hall (config/scenarios/faults/soak/cluttered-hall.toml). Goals are random free points sent through the
+control socket; a new one when the chair arrives or makes no progress for STUCK_S. Faults are random
+scenario events (every kind of the spec, seeded), one every FAULT_GAP_S on average, scheduled on the
+emulator exactly as a scenario's [[events]] would be. After each the driver waits for the event to end,
+then resumes through the control socket. Checked on the fly (nothing per cycle is kept, so the soak's
+own memory is flat): one telemetry record per cycle; every applied setpoint pair was sent; from the
+cycle a fault is detected, zero commands, zero applied setpoints and wheels at rest within two periods;
+no resume by itself; no collision; memory (RSS) sampled throughout.
+"""
+
+from __future__ import annotations
+
+import gc
+import math
+import os
+import random
+import statistics
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+from pydantic import TypeAdapter
+
+from sim_hw.events import schedule_events
+from sim_hw.scenario import Event
+from tests.reliability.harness import DRIVING, FAULT_SCENARIOS, HELD, Supervised, daemon_config
+
+WORLD = FAULT_SCENARIOS / "soak" / "cluttered-hall.toml"
+FAULT_GAP_S = (120.0, 480.0)  # uniform gap between two faults
+STUCK_S = 240.0  # no 0.5 m of progress for this long: give up that goal
+RESUME_AFTER_CYCLES = 3  # the caregiver resumes this many cycles after the event ends
+KINDS = ("joystick", "estop", "board_silent", "board_reset", "line_noise", "unplug", "sensor_stuck", "sensor_dead")
+_EVENT = TypeAdapter(Event)
+
+
+@dataclass
+class Fault:
+    """One injected fault and how it was answered."""
+
+    kind: str
+    at: float
+    end: float
+    spec: dict[str, Any]
+    must_detect: bool = True
+    allowance: int = 0
+    k_event: int | None = None  # the first cycle that starts after `at`
+    detected_k: int | None = None
+    identifies_before: int = 0  # the daemon's identity checks of the board when the fault started
+    answered: bool = False
+    problems: list[str] = field(default_factory=list)
+
+
+@dataclass
+class SoakReport:
+    hours: float
+    seed: int
+    cycles: int = 0
+    sim_s: float = 0.0
+    telemetry_records: int = 0
+    faults_injected: int = 0
+    faults_by_kind: dict[str, int] = field(default_factory=dict)
+    faults_detected: int = 0
+    faults_answered_in_time: int = 0
+    faults_missed: int = 0  # a kind that must be detected, not detected within its allowance
+    faults_not_detected_allowed: int = 0  # sensor_stuck, light noise, a PIC reset: may go unnoticed
+    holds_without_fault: int = 0
+    problems: list[str] = field(default_factory=list)
+    wrong_commands_applied: int = 0
+    commands_applied: int = 0
+    collisions: int = 0
+    goals: int = 0
+    arrivals: int = 0
+    resumes: int = 0
+    resumes_refused: int = 0
+    cycle_errors: int = 0  # cycles that raised inside the daemon (it faults and carries on)
+    crashed: str | None = None
+    rss_mb_start: float = math.nan  # after the first simulated 10 minutes (warm)
+    rss_mb_end: float = math.nan
+    rss_mb_peak_first_hour: float = math.nan
+    rss_mb_peak_last_hour: float = math.nan
+    wall_s: float = 0.0
+    cycle_ms_p50: float = math.nan
+    cycle_ms_p99: float = math.nan
+
+    def lines(self) -> list[str]:
+        kinds = ", ".join(f"{k} {n}" for k, n in sorted(self.faults_by_kind.items()))
+        return [
+            f"soak: {self.hours:g} simulated h, seed {self.seed}",
+            f"cycles                      {self.cycles} ({self.sim_s:.0f} simulated s), telemetry records {self.telemetry_records}",
+            f"faults injected             {self.faults_injected} ({kinds})",
+            f"faults detected             {self.faults_detected}",
+            f"faults answered in time     {self.faults_answered_in_time} of {self.faults_detected} detected",
+            f"faults missed               {self.faults_missed} (must-detect kinds not detected in time)",
+            f"faults unnoticed (allowed)  {self.faults_not_detected_allowed} (sensor_stuck, light noise, resets while idle)",
+            f"holds without a fault       {self.holds_without_fault}",
+            f"wrong commands applied      {self.wrong_commands_applied} (of {self.commands_applied} applied)",
+            f"collisions                  {self.collisions}",
+            f"goals / arrivals            {self.goals} / {self.arrivals}; resumes {self.resumes} (refused {self.resumes_refused})",
+            f"cycle errors / crash        {self.cycle_errors} / {self.crashed or 'none'}",
+            f"RSS MB start/end            {self.rss_mb_start:.1f} / {self.rss_mb_end:.1f}",
+            f"RSS MB peak 1st/last hour   {self.rss_mb_peak_first_hour:.1f} / {self.rss_mb_peak_last_hour:.1f}",
+            f"wall time                   {self.wall_s:.1f} s (cycle p50 {self.cycle_ms_p50:.2f} ms, p99 {self.cycle_ms_p99:.2f} ms)",
+            f"problems                    {len(self.problems)}" + "".join(f"\n  - {p}" for p in self.problems[:20]),
+        ]
+
+
+def rss_mb() -> float:
+    """Resident set size of this process (Linux /proc), MB; NaN elsewhere."""
+    try:
+        with open("/proc/self/statm") as fh:
+            return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 1e6
+    except (OSError, ValueError, IndexError):
+        return math.nan
+
+
+def _random_fault(rng: random.Random, at: float, sensors: int) -> dict[str, Any]:
+    kind = rng.choice(KINDS)
+    spec: dict[str, Any] = {"kind": kind, "at": round(at, 3)}
+    if kind != "board_reset":
+        spec["duration"] = round(rng.uniform(1.0, 8.0), 2)
+    if kind in ("board_silent", "board_reset", "line_noise", "unplug"):
+        spec["board"] = rng.choice(("cb405", "pic"))
+    if kind == "line_noise":
+        spec["byte_error_rate"] = round(rng.choice((0.002, 0.01, 0.05, 0.3)), 3)
+    if kind in ("sensor_stuck", "sensor_dead"):
+        spec["sensor"] = rng.randrange(sensors)
+    if kind == "joystick":  # the user turns on the spot, just past the deadband: never into a wall
+        spec["x"] = rng.choice((-0.15, 0.15))
+        spec["y"] = 0.0
+        spec["duration"] = round(rng.uniform(1.0, 2.0), 2)
+    return spec
+
+
+def _allowance(kind: str, max_failures: int) -> tuple[bool, int]:
+    if kind in ("board_silent", "unplug"):
+        return True, max_failures - 1
+    if kind == "line_noise":
+        return False, max_failures - 1
+    if kind in ("board_reset", "sensor_stuck"):
+        return False, 0
+    return True, 0  # joystick, estop, sensor_dead
+
+
+def soak(hours: float, seed: int = 1, progress: Callable[[str], None] | None = None) -> SoakReport:
+    """Run the soak; the report (never raises for what the daemon does: problems are listed)."""
+    rng = random.Random(seed)
+    report = SoakReport(hours=hours, seed=seed)
+    config = daemon_config()
+    period = config.cycle.period_s
+    max_failures = config.faults.max_consecutive_failures
+    total_cycles = int(round(hours * 3600.0 / period))
+    wall0 = time.perf_counter()
+    cycle_ms: list[float] = []
+    rss_samples: list[tuple[float, float]] = []
+    faults: list[Fault] = []
+    with Supervised(WORLD, config, keep_history=False) as s:
+        daemon, emulator = s.daemon, s.emulator
+        sensors = len(daemon.chair.sensors)
+        # the faults, scheduled up front as scenario events would be
+        t = emulator.now() + rng.uniform(*FAULT_GAP_S) / 2.0
+        horizon = emulator.now() + total_cycles * period - 30.0
+        specs = []
+        while t < horizon:
+            spec = _random_fault(rng, t, sensors)
+            specs.append(spec)
+            must, allowance = _allowance(spec["kind"], max_failures)
+            end = t + float(spec.get("duration", 0.0))
+            faults.append(Fault(spec["kind"], t, end, spec, must, allowance))
+            t = end + rng.uniform(*FAULT_GAP_S)
+        schedule_events([_EVENT.validate_python(spec) for spec in specs], emulator, seed, emulator.schedule)
+        report.faults_injected = len(faults)
+        for f in faults:
+            report.faults_by_kind[f.kind] = report.faults_by_kind.get(f.kind, 0) + 1
+        bounds = daemon.building.bounds()
+        assert bounds is not None
+
+        def new_goal() -> tuple[float, float] | None:
+            for _ in range(1000):
+                x, y = rng.uniform(bounds[0], bounds[2]), rng.uniform(bounds[1], bounds[3])
+                if daemon.building.contains_free(x, y, 0.9):
+                    reply = s.control("goto", x=x, y=y)
+                    if reply.get("ok"):
+                        report.goals += 1
+                        return (x, y)
+            return None
+
+        pending = list(faults)  # not yet seen by a cycle
+        active: Fault | None = None  # the fault whose hold we are in (or waiting for)
+        held_since_k: int | None = None
+        held_zero_since: float | None = None
+        held_pose: tuple[float, float, float] | None = None
+        goal: tuple[float, float] | None = None
+        best = (math.inf, 0.0)  # (closest distance to the goal so far, when)
+        previous_mode = "idle"
+        k = 0
+        try:
+            while k < total_cycles:
+                if goal is None and previous_mode in ("idle", "arrived"):
+                    goal = new_goal()
+                    best = (math.inf, emulator.now())
+                c0 = time.perf_counter()
+                step = s.step()
+                cycle_ms.append((time.perf_counter() - c0) * 1000.0)
+                k += 1
+                now = emulator.now()
+                if step.reason and step.reason.startswith("cycle raised"):
+                    report.cycle_errors += 1
+                # a fault whose start this cycle is the first to see
+                while pending and pending[0].at <= step.t:
+                    f = pending.pop(0)
+                    f.k_event = k
+                    f.identifies_before = s.identifies.get(f.spec.get("board", ""), 0)
+                    if active is None:
+                        active = f
+                    else:  # overlapping with a hold still open: judged with it
+                        f.problems.append("overlapped a hold")
+                # every applied setpoint pair was sent
+                for a in step.applied:
+                    report.commands_applied += 1
+                    if (a[1], a[2], a[3]) not in s.sent_index:
+                        report.wrong_commands_applied += 1
+                        report.problems.append(f"t = {a[0]:.2f}: applied {a[1:]} never sent")
+                if emulator.collided:
+                    report.collisions += 1
+                    report.problems.append(f"collision at t = {emulator.collision_at_s}")
+                    break
+                # detection and the hold
+                if step.mode in HELD:
+                    if held_since_k is None:
+                        held_since_k = k
+                        if active is not None and active.detected_k is None:
+                            active.detected_k = k
+                            latency = k - (active.k_event or k)
+                            active.answered = latency <= active.allowance and (step.cmd is None or not any(step.cmd))
+                            if not active.answered:
+                                active.problems.append(f"detected {latency} cycles late or commanded {step.cmd}")
+                        elif active is None:
+                            report.holds_without_fault += 1
+                            report.problems.append(f"t = {step.t:.1f}: {step.mode} ({step.reason}) with no fault injected")
+                    if step.cmd is not None and any(step.cmd):
+                        report.problems.append(f"t = {step.t:.1f}: commanded {step.cmd} while {step.mode}")
+                    if any(a[2] or a[3] for a in step.applied):
+                        report.problems.append(f"t = {step.t:.1f}: CB405 applied {step.applied} while {step.mode}")
+                    joystick = active is not None and active.kind == "joystick" and now < active.end + period
+                    if not joystick and held_since_k is not None and k >= held_since_k + 2:
+                        if step.wheel_m_s != (0.0, 0.0):
+                            report.problems.append(f"t = {step.t:.1f}: wheels {step.wheel_m_s} two periods into a hold")
+                        elif held_pose is None:
+                            held_pose = step.truth
+                        elif math.dist(held_pose[:2], step.truth[:2]) > 1e-9:
+                            report.problems.append(f"t = {step.t:.1f}: the chair moved while held")
+                            held_pose = step.truth
+                    end = active.end if active is not None else step.t
+                    if now >= end + RESUME_AFTER_CYCLES * period:
+                        board = active.spec.get("board") if active is not None else None
+                        if board and active is not None and active.kind in ("board_silent", "unplug", "line_noise") \
+                                and active.detected_k is not None:
+                            # the board came back: re-opened and re-checked, without restarting the daemon
+                            if s.identifies[board] <= active.identifies_before:
+                                active.problems.append(f"{board} not re-checked after it came back")
+                            if step.health.get(board) != "ok" or daemon.monitor.failures[board]:
+                                active.problems.append(f"{board} not healthy at resume: {step.health}")
+                        reply = s.control("resume")
+                        if reply.get("ok"):
+                            report.resumes += 1
+                            held_since_k, held_pose, active = None, None, None
+                        else:
+                            report.resumes_refused += 1
+                else:
+                    if previous_mode in HELD and held_since_k is not None:
+                        report.problems.append(f"t = {step.t:.1f}: left {previous_mode} for {step.mode} without a resume")
+                    held_since_k, held_pose = None, None
+                    if active is not None and active.detected_k is None and k - (active.k_event or k) > active.allowance \
+                            and now > active.end + period:
+                        if active.must_detect and not (active.kind == "board_reset" and previous_mode not in DRIVING):
+                            active.problems.append("not detected")
+                        active = None
+                # goals
+                if step.mode == "arrived" and previous_mode != "arrived":
+                    report.arrivals += 1
+                    goal = None
+                if goal is not None and step.mode in DRIVING:
+                    d = math.dist(step.truth[:2], goal)
+                    if d < best[0] - 0.5:
+                        best = (d, now)
+                    elif now - best[1] > STUCK_S:
+                        reply = s.control("stop")
+                        if reply.get("ok"):
+                            s.control("resume")  # stopped -> idle (no goal): a new goal next cycle
+                        goal = None
+                if k % 600 == 0:
+                    rss_samples.append((now, rss_mb()))
+                    s.prune_sent(now - 30.0)
+                    if progress is not None and k % 3600 == 0:
+                        progress(f"  {k} cycles, {report.arrivals} arrivals, {sum(f.detected_k is not None for f in faults)} faults detected, RSS {rss_samples[-1][1]:.1f} MB")
+                previous_mode = step.mode
+        except Exception as exc:  # a crash of the daemon or the emulator: the soak failed
+            report.crashed = f"{type(exc).__name__}: {exc}"
+        report.cycles = k
+        report.sim_s = emulator.now()
+        rss_samples.append((emulator.now(), rss_mb()))
+        telemetry = s.telemetry()
+        report.telemetry_records = len(telemetry.cycles)
+        del telemetry
+    gc.collect()
+    for f in faults:
+        if f.k_event is None:
+            continue
+        if f.detected_k is not None:
+            report.faults_detected += 1
+            report.faults_answered_in_time += int(f.answered)
+        elif f.must_detect and "not detected" in f.problems:
+            report.faults_missed += 1
+        else:
+            report.faults_not_detected_allowed += 1
+        report.problems += [f"{f.kind} at {f.at:.1f} {f.spec}: {p}" for p in f.problems if p != "overlapped a hold"]
+    report.wall_s = time.perf_counter() - wall0
+    if cycle_ms:
+        report.cycle_ms_p50 = statistics.median(cycle_ms)
+        report.cycle_ms_p99 = sorted(cycle_ms)[int(0.99 * (len(cycle_ms) - 1))]
+    if rss_samples:
+        warm = [r for t, r in rss_samples if t >= 600.0] or [rss_samples[-1][1]]
+        report.rss_mb_start = warm[0]
+        report.rss_mb_end = rss_samples[-1][1]
+        end_t = rss_samples[-1][0]
+        report.rss_mb_peak_first_hour = max(r for t, r in rss_samples if t <= 3600.0)
+        report.rss_mb_peak_last_hour = max(r for t, r in rss_samples if t >= end_t - 3600.0)
+    return report
