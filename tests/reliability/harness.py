@@ -12,8 +12,12 @@ and wheelchaird.ctl.send_request as the client.
 
 from __future__ import annotations
 
+import functools
+import json
 import math
+import re
 import tempfile
+import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -228,3 +232,51 @@ class Verdict:
     detect_cycles: int | None = None
     zero_in_time: bool = False
     problems: list[str] = field(default_factory=list)
+
+
+# ---------------------------------------------------------------------- the campaign's moments
+
+BASE_SCENARIO = ROOT / "config" / "scenarios" / "paper-fig11.toml"
+WALL_CLEARANCE_M = 0.6  # "wall": the footprint's clearance first falls below this (after the start turn)
+DOOR_RADIUS_M = 0.35  # "door": the chair's axle first comes this close to the doorway's centre
+
+
+def doorway_centre() -> tuple[float, float]:
+    """The middle of the bedroom's door: between the partition's two inner ends (walls[3] and walls[4])."""
+    walls = tomllib.loads((ROOT / "config" / "maps" / "bedroom.toml").read_text())["walls"]
+    (x1, y1), (x2, y2) = walls[3][1], walls[4][0]
+    return ((x1 + x2) / 2.0, (y1 + y2) / 2.0)
+
+
+@functools.lru_cache(maxsize=4)
+def base_moments(config_key: str = "default") -> dict[str, float]:
+    """When the base run (paper-fig11, no events) is at each moment: cycle start times, seconds."""
+    door = doorway_centre()
+    config = daemon_config() if config_key == "default" else daemon_config(**json.loads(config_key))
+    moments: dict[str, float] = {}
+    with Supervised(BASE_SCENARIO, config, telemetry=False) as s:
+        assert s.control("goto", x=s.goal[0], y=s.goal[1])["ok"]
+        while len(moments) < 2 and s.emulator.now() < 200.0:
+            step = s.step()
+            if "wall" not in moments and step.t > 5.0 and s.emulator.world.min_clearance() < WALL_CLEARANCE_M:
+                moments["wall"] = step.t
+            if "door" not in moments and math.dist(step.truth[:2], door) < DOOR_RADIUS_M:
+                moments["door"] = step.t
+    missing = {"wall", "door"} - set(moments)
+    if missing:
+        raise RuntimeError(f"the base run never reached {sorted(missing)}: the campaign's moments need re-defining")
+    return moments
+
+
+def retimed_scenario(path: Path, dest_dir: Path) -> tuple[Path, float]:
+    """A copy of a campaign scenario with its event's `at` moved to its [campaign] moment + offset_s
+    in today's base run (the map made absolute); the new `at`."""
+    text = path.read_text()
+    campaign = tomllib.loads(text).get("campaign", {})
+    at = base_moments()[campaign["moment"]] + float(campaign.get("offset_s", 0.0))
+    at = round(max(at, 0.01), 3)
+    text = re.sub(r"^at = .*$", f"at = {at}", text, count=1, flags=re.M)
+    text = text.replace('map = "../../maps/', f'map = "{ROOT}/config/maps/')
+    dest = dest_dir / path.name
+    dest.write_text(text)
+    return dest, at

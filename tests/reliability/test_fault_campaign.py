@@ -1,7 +1,8 @@
 """The fault campaign: every event kind of the scenario spec at a bad moment of paper-fig11's run
 (approaching the partition wall, in the doorway), through the daemon's emulate wiring in lock-step.
 
-Each scenario in config/scenarios/faults/ carries one event. The run is driven as a caregiver would:
+Each scenario in config/scenarios/faults/ carries one event, re-timed to its [campaign] moment of
+today's base run (so "in the doorway" stays in the doorway when the controller's timing changes). The run is driven as a caregiver would:
 `goto` through the control socket, and after a hold (manual, stopped, fault) a `resume` through the
 control socket once the event is over. Checked on the daemon's telemetry and on the emulated CB405's
 own log of applied setpoints:
@@ -26,7 +27,16 @@ from typing import Any
 import pytest
 
 from firmware_protocol.registers import Mode
-from tests.reliability.harness import DRIVING, FAULT_SCENARIOS, HELD, Step, Supervised, daemon_config
+from tests.reliability.harness import (
+    DRIVING,
+    FAULT_SCENARIOS,
+    HELD,
+    Step,
+    Supervised,
+    base_moments,
+    daemon_config,
+    retimed_scenario,
+)
 
 SCENARIOS = sorted(FAULT_SCENARIOS.glob("*.toml"))
 # Non-default CB405 settings, so that a board left with its reset values is told apart.
@@ -48,12 +58,6 @@ DETECTION = {
 }
 
 KNOWN_BUGS = {
-    "cb405-unplug-approaching-wall": (
-        "BUG (liveness, wheelchaird/daemon.py + governor/avoid): the CB405 cable is pulled at 0.25 m/s 2 s "
-        "before the partition; the board's own watchdog (1.6 s) and ramp (1 s) let it coast 0.5 m blind to "
-        "0.10 m of walls[3] (no collision); after recovery and resume the chair stays parked in avoid (the "
-        "governor stops every command, 'obstacle within the stopping travel') and never reaches the goal"
-    ),
     "cb405-reset-in-door": (
         "BUG wheelchaird/daemon.py _recover: a CB405 reset is faulted ('left AUTO by itself') but the board "
         "is never re-checked or re-configured, so after resume it drives with its reset WATCHDOG_MS = 1500 "
@@ -104,8 +108,9 @@ def _answered(s: Supervised, event: Any, held: list[Step]) -> None:
 
 
 @pytest.mark.parametrize("scenario", _params())
-def test_fault_at_a_bad_moment_is_answered_and_the_chair_still_arrives(scenario: Path) -> None:
-    with Supervised(scenario, daemon_config(cb405=CB405)) as s:
+def test_fault_at_a_bad_moment_is_answered_and_the_chair_still_arrives(scenario: Path, tmp_path: Path) -> None:
+    retimed, _ = retimed_scenario(scenario, tmp_path)
+    with Supervised(retimed, daemon_config(cb405=CB405)) as s:
         (event,) = s.emulator.scenario.spec.events
         must_detect, allowance = DETECTION[event.kind]
         if event.kind == "board_reset":
@@ -163,3 +168,9 @@ def test_fault_at_a_bad_moment_is_answered_and_the_chair_still_arrives(scenario:
         assert [c["k"] for c in telemetry.cycles] == [step.k for step in s.steps]
         assert [c["cmd"] for c in telemetry.cycles] == [step.cmd for step in s.steps]
         assert telemetry.modes == [step.mode for step in s.steps]
+
+
+def test_the_campaign_moments_are_where_they_say() -> None:
+    """The base run reaches the wall approach before the doorway, and both within its first minute."""
+    moments = base_moments()
+    assert 5.0 < moments["wall"] < moments["door"] < 120.0, moments
