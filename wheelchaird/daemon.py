@@ -55,6 +55,10 @@ TruthSource = Callable[[], Pose]
 REQUEST_TIMEOUT_S = 5.0
 # Longest gap between two encoder readings whose travel odometry still takes (s).
 MAX_ODOMETRY_GAP_S = 600.0
+# An echo within this of the range the map predicts for its sensor is the map's wall (m).
+MAP_EXPLAINS_M = 0.10
+# ... and only while the estimate is this sure of the position (m, standard deviation).
+MAP_EXPLAINS_SD_M = 0.15
 # Spacing of the map's wall points the governor checks (m): below the lateral margin.
 WALL_SAMPLE_M = 0.02
 
@@ -634,11 +638,22 @@ class Daemon:
                 self.odom_pose = np.asarray(step.pose, dtype=float)
                 if step.valid:
                     self.localiser.predict(step.v_left_m_s, step.v_right_m_s, step.dt_s)
+        explained: list[bool] | None = None
         if self.pose_known and pic_in is not None:
-            self.localiser.update(list(ranges))
+            report = self.localiser.update(list(ranges))
+            expected = getattr(report, "expected_m", None)
+            cov = self.localiser.cov
+            sure = math.sqrt(max(0.0, float(cov[0, 0] + cov[1, 1]))) <= MAP_EXPLAINS_SD_M
+            if expected is not None and sure:
+                # an echo where the map says a wall is: the wall check covers it, and its
+                # arc (most of which is empty) need not be remembered
+                explained = [
+                    r is not None and e is not None and abs(r - e) <= MAP_EXPLAINS_M
+                    for r, e in zip(ranges, expected)
+                ]
         odom_now = tuple(float(v) for v in self.odometry.pose)
         if pic_in is not None:
-            self.memory.update(self.clock.now(), odom_now, ranges)
+            self.memory.update(self.clock.now(), odom_now, ranges, explained)
         pose = self.localiser.pose if self.pose_known else None
         cov = self.localiser.cov if self.pose_known else None
         if pose is not None and not (np.all(np.isfinite(pose)) and cov is not None and np.all(np.isfinite(cov))):

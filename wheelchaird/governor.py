@@ -374,8 +374,10 @@ class EchoMemory:
         dx, dy = world[:, 0] - x, world[:, 1] - y
         return np.stack([c * dx + s * dy, -s * dx + c * dy], axis=-1)
 
-    def update(self, t_s: float, pose: Sequence[float], ranges_m: Sequence[float | None]) -> None:
-        """Forget what the current beams see through, then remember the current echoes."""
+    def update(self, t_s: float, pose: Sequence[float], ranges_m: Sequence[float | None],
+               explained: Sequence[bool] | None = None) -> None:
+        """Forget what the current beams see through, then remember the current echoes
+        (except those `explained` by the map: the governor checks the map's walls anyway)."""
         if not all(math.isfinite(v) for v in pose):
             self.reset()
             return
@@ -399,8 +401,9 @@ class EchoMemory:
                 bearing = np.abs(np.arctan2(np.sin(np.arctan2(dy, dx) - mount.theta), np.cos(np.arctan2(dy, dx) - mount.theta)))
                 seen_through |= (bearing <= 0.8 * mount.half_angle) & (rho < reach)
             self._points, self._times = self._points[~seen_through], self._times[~seen_through]
-        new = [echo_arc(m, r) for m, r in zip(self.sonars, ranges_m)
-               if r is not None and math.isfinite(r) and r <= self.max_range_m]
+        skip = explained if explained is not None else [False] * len(self.sonars)
+        new = [echo_arc(m, r) for m, r, known in zip(self.sonars, ranges_m, skip)
+               if r is not None and math.isfinite(r) and r <= self.max_range_m and not known]
         if new:
             arcs = np.concatenate(new)
             self._points = np.concatenate([self._points, self._to_world(pose, arcs)])

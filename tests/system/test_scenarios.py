@@ -11,21 +11,7 @@ from tests.system.harness import SCENARIOS, config
 from wheelchaird.emulate import EmulatedRun
 from wheelchaird.telemetry import TelemetryWriter, read_telemetry
 
-PAPER = [
-    pytest.param(
-        "paper-exp1",
-        marks=pytest.mark.xfail(
-            strict=False,
-            reason="KNOWN: the chair parks in avoid in front of the unmapped carton: the governor (live "
-            "echoes, remembered echo arcs, the ramp from the present motion) blocks every command Table 1 "
-            "gives there, until the time limit; safe, but it does not arrive (report of helper E1)",
-        ),
-    ),
-    "paper-exp2",
-    "paper-fig11",
-    "paper-fig12",
-    "bench-straight",
-]
+PAPER = ["paper-exp1", "paper-exp2", "paper-fig11", "paper-fig12", "bench-straight"]
 
 
 @pytest.mark.parametrize("name", PAPER)

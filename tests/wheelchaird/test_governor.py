@@ -241,3 +241,14 @@ def test_the_ramp_from_the_present_motion_is_checked_not_only_the_commanded_moti
     rolling.reset(0.25, 0.25)
     assert rolling.ramp_trajectory((0.0, 0.1))[-1][0] > 0.1  # it keeps going forward while braking
     assert rolling.apply(-0.1, 0.1, FAR, ahead).stopped
+
+
+def test_echo_memory_does_not_keep_echoes_the_map_explains() -> None:
+    from wheelchaird.governor import EchoMemory
+
+    memory = EchoMemory(SONARS)
+    memory.update(0.0, (0.0, 0.0, 0.0), [0.5, 0.9, None, None], explained=[True, False, False, False])
+    kept = memory.points_body((0.0, 0.0, 0.0))
+    # only the front echo's arc: the left one is a mapped wall (the governor checks walls itself)
+    assert len(kept) > 0
+    assert np.allclose(np.hypot(kept[:, 0] - 0.8, kept[:, 1]), 0.9)
