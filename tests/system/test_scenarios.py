@@ -43,3 +43,29 @@ def test_scenario_arrives_without_collision(name: str, tmp_path: Path) -> None:
     for c in tele.cycles:
         if c["cmd"] is not None:
             assert max(abs(c["cmd"][0]), abs(c["cmd"][1])) <= 0.25 + 1e-9
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", PAPER[:4])
+def test_no_seed_collides(name: str, tmp_path: Path) -> None:
+    """The same scenario with seeds 1..8 (noise, dropouts): it may time out, it must never collide."""
+    import re
+
+    source = SCENARIOS / f"{name}.toml"
+    text = source.read_text()
+    map_rel = re.search(r'^map = "([^"]+)"', text, re.M)
+    assert map_rel is not None
+    text = text.replace(map_rel.group(0), f'map = "{(source.parent / map_rel.group(1)).resolve()}"')
+    arrived = 0
+    for seed in range(1, 9):
+        path = tmp_path / f"{name}-{seed}.toml"
+        path.write_text(re.sub(r"^seed = \d+", f"seed = {seed}", text, flags=re.M))
+        run = EmulatedRun(config(), path, fast=True)
+        try:
+            run.begin()
+            outcome = run.run()
+        finally:
+            run.finish()
+        assert outcome.result != "collision", run.summary()
+        arrived += outcome.result == "arrived"
+    assert arrived >= 4, f"{name}: only {arrived} of 8 seeds arrived"
