@@ -7,13 +7,19 @@ Order of the checks, each on the pair (left, right) in m/s:
 3. acceleration limit per wheel: the change from the previous command is at
    most max_accel_m_s2 * period_s, the ramp the CB405 applies itself (its
    ACCEL_LIMIT), so a command is always one the wheels can follow in a period;
-4. the obstacle stop: zero when a sonar echo could lie inside the region that
-   the footprint sweeps over the next stop_distance_m of its travel along the
-   commanded motion (see `SweptRegion` and docs/safety.md).
+4. the obstacle check: the command is scaled down (75 ... 15 %) to the fastest
+   speed at which no point that may be an obstacle lies where the footprint
+   goes, and zeroed when none is clear. "Where the footprint goes": swept along
+   the commanded motion over its stopping travel (stop_distance_m + a period
+   + braking, `SweptRegion`), and along the ramp the wheels really follow
+   from the previous command (`Governor.ramp_trajectory`). "Points": every
+   echo's arc across its beam, the arcs of recent echoes kept in the odometry
+   frame (`EchoMemory`), and the map's walls at the estimated pose (given by
+   the daemon with the remembered points).
 
-A zero command (from 1 or 4) is sent as zero at once: the board ramps the
-wheels down at its ACCEL_LIMIT, and waiting a period to ask for the stop would
-only add a period of travel.
+A zero command is sent as zero at once: the board ramps the wheels down at
+its ACCEL_LIMIT, and waiting a period to ask for the stop would only add a
+period of travel. docs/safety.md has the reasoning and the figures.
 """
 
 from __future__ import annotations
