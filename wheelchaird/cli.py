@@ -80,6 +80,8 @@ def _telemetry(config: DaemonConfig, path: Path | None) -> Any:
     from wheelchaird.telemetry import TelemetryWriter
 
     settings = config.telemetry if path is None else config.telemetry.model_copy(update={"path": str(path)})
+    if settings.path is not None:
+        Path(settings.path).parent.mkdir(parents=True, exist_ok=True)  # `--telemetry out/run.jsonl` on a fresh clone
     writer = TelemetryWriter.from_settings(settings)
     if writer is not None:
         log.info("telemetry_opened", path=str(writer.path))
@@ -132,7 +134,11 @@ def _serve(config: DaemonConfig, args: argparse.Namespace) -> int:
         except StartError as exc:
             print(f"wheelchaird: start checks failed: {exc}", file=sys.stderr)
             return EXIT_FAILED
-        telemetry = _telemetry(config, args.telemetry)
+        try:
+            telemetry = _telemetry(config, args.telemetry)
+        except OSError as exc:  # the chair drives without a record rather than not at all
+            log.error("telemetry_failed", error=str(exc))
+            telemetry = None
         daemon.telemetry = telemetry
         if telemetry is not None:
             telemetry.start({"period": config.cycle.period_s, "map": str(config.map), **_chair_header(daemon)})
@@ -160,7 +166,11 @@ def _emulate(config: DaemonConfig, args: argparse.Namespace) -> int:
     """The bench: the emulator in-process, a scenario driven to its end; exit 0 on arrival."""
     from wheelchaird.emulate import EmulatedRun
 
-    telemetry = _telemetry(config, args.telemetry)
+    try:
+        telemetry = _telemetry(config, args.telemetry)
+    except OSError as exc:
+        print(f"wheelchaird: cannot write telemetry: {exc}", file=sys.stderr)
+        return EXIT_FAILED
     run = EmulatedRun(config, args.scenario, fast=args.fast, telemetry=telemetry, status_out=sys.stdout)
     server = _control(config, run.daemon, required=False)
     _install_signals(run.daemon)

@@ -146,7 +146,7 @@ def test_bad_config_exits_2_and_never_opens_a_port(tmp_path: Path, capsys: pytes
 
 
 def test_emulated_run_exits_0_on_arrival(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    out = tmp_path / "run.jsonl"
+    out = tmp_path / "out" / "run.jsonl"  # a directory that does not exist yet (the README's command)
     assert cli.main(["--emulate", "--fast", "--telemetry", str(out)]) == 0
     summary = capsys.readouterr().out.strip().splitlines()[-1]
     assert "arrived" in summary and "MODE=STOP setpoints 0/0" in summary
