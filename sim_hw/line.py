@@ -257,8 +257,137 @@ class LineStats:
     overruns: int = 0
 
 
+class _InFlight:
+    """Bytes on the wire in one direction, as the chunks they were sent in.
+
+    A chunk is `[start_s, char_s, data, first]`: byte i of `data` arrives at
+    `start_s + (i + 1) * char_s` (the same expression, so the same float, as
+    if each byte were stored with its own arrival time); bytes before `first`
+    have been delivered. Whole frames go in and come out at once, while every
+    question (how many bytes, when the k-th arrives, which have arrived by t)
+    is still answered byte-exactly.
+    """
+
+    __slots__ = ("chunks", "count")
+
+    def __init__(self) -> None:
+        self.chunks: deque[list] = deque()
+        self.count = 0  # bytes still in flight
+
+    def __len__(self) -> int:
+        return self.count
+
+    def push(self, start_s: float, char_s: float, data: bytes) -> None:
+        if data:
+            self.chunks.append([start_s, char_s, data, 0])
+            self.count += len(data)
+
+    def clear(self) -> None:
+        self.chunks.clear()
+        self.count = 0
+
+    def first_arrival(self) -> float:
+        if not self.chunks:
+            return INF
+        start_s, char_s, _, first = self.chunks[0]
+        return start_s + (first + 1) * char_s
+
+    def last_arrival(self) -> float:
+        start_s, char_s, data, _ = self.chunks[-1]
+        return start_s + len(data) * char_s
+
+    def arrival(self, k: int) -> float:
+        """When the k-th byte still in flight (0-based) arrives; INF if there are not that many."""
+        if k >= self.count:
+            return INF
+        for start_s, char_s, data, first in self.chunks:
+            left = len(data) - first
+            if k < left:
+                return start_s + (first + k + 1) * char_s
+            k -= left
+        return INF  # not reached
+
+    @staticmethod
+    def _arrived(chunk: list, t: float) -> int:
+        """Index one past the last byte of `chunk` that has arrived by `t` (not before `first`)."""
+        start_s, char_s, data, first = chunk
+        n = len(data)
+        if start_s + n * char_s <= t:
+            return n
+        end = min(n, max(first, int((t - start_s) / char_s)))
+        while end < n and start_s + (end + 1) * char_s <= t:
+            end += 1
+        while end > first and start_s + end * char_s > t:
+            end -= 1
+        return end
+
+    def take_chunk(self, t: float) -> tuple[bytes, float]:
+        """The bytes of the first chunk that have arrived by `t` and the arrival of the last of them
+        (b"" if none)."""
+        chunk = self.chunks[0]
+        start_s, char_s, data, first = chunk
+        end = self._arrived(chunk, t)
+        if end == first:
+            return b"", -INF
+        out = data[first:end] if first or end < len(data) else data
+        self.count -= end - first
+        if end == len(data):
+            self.chunks.popleft()
+        else:
+            chunk[3] = end
+        return out, start_s + end * char_s
+
+    def take_one(self) -> tuple[float, int]:
+        """(arrival, byte) of the next byte."""
+        chunk = self.chunks[0]
+        start_s, char_s, data, first = chunk
+        self.count -= 1
+        if first + 1 == len(data):
+            self.chunks.popleft()
+        else:
+            chunk[3] = first + 1
+        return start_s + (first + 1) * char_s, data[first]
+
+    def take_until(self, t: float) -> bytes:
+        """Every byte that has arrived by `t`, across chunks."""
+        parts = []
+        while self.chunks:
+            part, _ = self.take_chunk(t)
+            if not part:
+                break
+            parts.append(part)
+        return parts[0] if len(parts) == 1 else b"".join(parts)
+
+    def drop_after(self, t: float) -> None:
+        """Forget every byte that would arrive after `t`."""
+        while self.chunks:
+            chunk = self.chunks[-1]
+            keep = self._arrived(chunk, t)
+            self.count -= len(chunk[2]) - keep
+            if keep <= chunk[3]:
+                self.chunks.pop()
+                continue
+            chunk[2] = chunk[2][:keep]
+            break
+
+    def waiting_after(self, t: float) -> int:
+        """How many bytes arrive after `t`."""
+        total = 0
+        for chunk in self.chunks:
+            total += len(chunk[2]) - self._arrived(chunk, t)
+        return total
+
+
 class Line:
-    """One RS232 line: master writes in, the board's framed replies out, all in wire time."""
+    """One RS232 line: master writes in, the board's framed replies out, all in wire time.
+
+    Bytes travel as whole chunks (what one write or one reply put on the wire)
+    with computed arrival times; `advance(t)` hands the board every byte that
+    has arrived by `t` at once and the master likewise, stopping only where
+    the line falls silent for 3.5 characters (a frame ends). While a fault is
+    on the line, bytes are delivered one at a time, each judged at its own
+    arrival time.
+    """
 
     def __init__(
         self,
@@ -278,14 +407,25 @@ class Line:
         # Every chunk put on the wire: (t_start, line name, "request" | "reply", bytes).
         self.wire_log = wire_log
         self._decoder = RequestDecoder()
-        self._to_board: deque[tuple[float, int]] = deque()  # (arrival time at the board, byte)
-        self._to_master: deque[tuple[float, int]] = deque()  # (arrival time at the master, byte)
+        self._to_board = _InFlight()  # arriving at the board
+        self._to_master = _InFlight()  # arriving at the master
         self._master_tx_free_s = 0.0
         self._board_tx_free_s = 0.0
         self._last_board_rx_s: float | None = None  # last byte heard since the last silence
         self._rx = bytearray()  # what the master can read now
 
     # ----- configuration and faults
+    @property
+    def settings(self) -> LineSettings:
+        """The character format and board timing now."""
+        return self._settings
+
+    @settings.setter
+    def settings(self, settings: LineSettings) -> None:
+        self._settings = settings
+        self._char_s = settings.char_time_s
+        self._silence_s = settings.silence_s
+
     def configure(self, **changes: object) -> None:
         """Change baud, parity, bytesize, stopbits or turnaround (as a port's settings would)."""
         fields = {**self.settings.__dict__, **changes}
@@ -300,10 +440,12 @@ class Line:
             self.faults.remove(fault)
 
     def unplugged(self, t: float) -> bool:
-        return any(f.unplugged(t) for f in self.faults)
+        return bool(self.faults) and any(f.unplugged(t) for f in self.faults)
 
     def unplugged_between(self, t0: float, t1: float) -> bool:
         """Whether the cable was out at any time in [t0, t1] (a port that slept through it is dead too)."""
+        if not self.faults:
+            return False
         return any(
             isinstance(f, Unplug) and f.start_s <= t1 and f.end_s > t0 for f in self.faults
         ) or self.unplugged(t1)
@@ -314,7 +456,7 @@ class Line:
         return self._master_tx_free_s
 
     def _silent(self, t: float) -> bool:
-        return any(f.silent(t) for f in self.faults)
+        return bool(self.faults) and any(f.silent(t) for f in self.faults)
 
     # ----- the master's side
     def master_write(self, data: bytes, t: float) -> int:
@@ -331,10 +473,9 @@ class Line:
         wire = taken
         for fault in self.faults:
             wire = fault.filter_request(wire, t)
-        char_s = self.settings.char_time_s
+        char_s = self._char_s
         start_s = max(t, self._master_tx_free_s)
-        for i, byte in enumerate(wire):
-            self._to_board.append((start_s + (i + 1) * char_s, byte))
+        self._to_board.push(start_s, char_s, wire)
         self._master_tx_free_s = start_s + len(wire) * char_s
         self.stats.request_bytes += len(wire)
         if self.wire_log is not None:
@@ -347,6 +488,10 @@ class Line:
 
     def master_read(self, size: int) -> bytes:
         """Take up to `size` bytes that have arrived at the master."""
+        if size >= len(self._rx):
+            out = bytes(self._rx)
+            self._rx.clear()
+            return out
         out = bytes(self._rx[:size])
         del self._rx[:size]
         return out
@@ -357,27 +502,21 @@ class Line:
 
     def reset_output(self, t: float) -> None:
         """Abort what the master has written and the wire has not carried yet."""
-        while self._to_board and self._to_board[-1][0] > t + self.settings.char_time_s:
-            self._to_board.pop()
-        self._master_tx_free_s = self._to_board[-1][0] if self._to_board else t
+        self._to_board.drop_after(t + self._char_s)
+        self._master_tx_free_s = self._to_board.last_arrival() if self._to_board.chunks else t
 
     def out_waiting(self, t: float) -> int:
-        return sum(1 for arrival, _ in self._to_board if arrival > t)
+        return self._to_board.waiting_after(t)
 
     # ----- time
     def _silence_deadline(self) -> float:
         if self._last_board_rx_s is None:
             return INF
-        return self._last_board_rx_s + self.settings.silence_s
+        return self._last_board_rx_s + self._silence_s
 
     def next_event_time(self) -> float:
         """The next time something happens on this line (INF when idle)."""
-        t = self._silence_deadline()
-        if self._to_board:
-            t = min(t, self._to_board[0][0])
-        if self._to_master:
-            t = min(t, self._to_master[0][0])
-        return t
+        return min(self._silence_deadline(), self._to_board.first_arrival(), self._to_master.first_arrival())
 
     def next_board_event_time(self) -> float:
         """When the board next acts: the silence that ends the burst of bytes now on the wire (INF if none).
@@ -385,46 +524,75 @@ class Line:
         Bytes arriving at either end change nothing outside the line, so the
         emulator need not stop for each of them; `advance` delivers them.
         """
-        silence_s = self.settings.silence_s
+        silence_s = self._silence_s
         last = self._last_board_rx_s
-        for arrival, _ in self._to_board:
+        for start_s, char_s, data, first in self._to_board.chunks:
+            arrival = start_s + (first + 1) * char_s
             if last is not None and arrival - last >= silence_s:
                 break
-            last = arrival
+            if 2.0 * char_s < silence_s:  # no silence inside a chunk: jump to its last byte
+                last = start_s + len(data) * char_s
+                continue
+            for i in range(first, len(data)):  # characters slower than the silence (reconfigured line)
+                arrival = start_s + (i + 1) * char_s
+                if last is not None and arrival - last >= silence_s:
+                    return last + silence_s
+                last = arrival
         return INF if last is None else last + silence_s
 
     def arrival_time_of(self, count: int) -> float:
         """When the master will have `count` more bytes than now, from what is on the wire (INF if not)."""
         if count <= 0:
             return -INF
-        return self._to_master[count - 1][0] if len(self._to_master) >= count else INF
+        return self._to_master.arrival(count - 1)
 
     def advance(self, t: float) -> None:
-        """Run the line's events up to and including `t`, in time order."""
-        while True:
-            t_board = self._to_board[0][0] if self._to_board else INF
-            t_silence = self._silence_deadline()
-            t_master = self._to_master[0][0] if self._to_master else INF
-            t_next = min(t_board, t_silence, t_master)
-            if t_next > t:
-                return
-            if t_master == t_next:
-                self._byte_to_master(t_next)
-            elif t_board == t_next:  # a byte arriving on the deadline is not silence
-                self._byte_to_board(t_next)
-            else:
-                self._end_of_frame(t_next)
+        """Run the line's events up to and including `t`, in time order.
 
-    def _byte_to_board(self, t: float) -> None:
-        _, byte = self._to_board.popleft()
+        The board's side (bytes heard, frames ended by silence, replies queued)
+        runs first, then the master's: nothing the master receives changes the
+        board, and a reply queued at `t` arrives after `t`.
+        """
+        to_board = self._to_board
+        if to_board.count or self._last_board_rx_s is not None:
+            bulk = not self.faults and 2.0 * self._char_s < self._silence_s
+            while True:
+                t_board = to_board.first_arrival()
+                t_silence = self._silence_deadline()
+                if t_board <= t and t_board <= t_silence:  # a byte arriving on the deadline is not silence
+                    if bulk and 2.0 * to_board.chunks[0][1] < self._silence_s:
+                        data, last_s = to_board.take_chunk(t)
+                        self._decoder.receive_data(data)
+                        self._last_board_rx_s = last_s
+                    else:
+                        self._byte_to_board()
+                elif t_silence <= t:
+                    self._end_of_frame(t_silence)
+                else:
+                    break
+        to_master = self._to_master
+        if to_master.count and to_master.first_arrival() <= t:
+            if self.faults:
+                while to_master.count and to_master.first_arrival() <= t:
+                    self._byte_to_master()
+            else:
+                data = to_master.take_until(t)
+                room = RX_LIMIT_BYTES - len(self._rx)
+                if len(data) > room:
+                    self.stats.overruns += len(data) - max(room, 0)
+                    data = data[: max(room, 0)]
+                self._rx += data
+
+    def _byte_to_board(self) -> None:
+        t, byte = self._to_board.take_one()
         if self.unplugged(t) or self._silent(t):
             self.stats.lost_bytes += 1
             return
         self._decoder.receive_data(bytes((byte,)))
         self._last_board_rx_s = t
 
-    def _byte_to_master(self, t: float) -> None:
-        _, byte = self._to_master.popleft()
+    def _byte_to_master(self) -> None:
+        t, byte = self._to_master.take_one()
         if self.unplugged(t):
             self.stats.lost_bytes += 1
             return
@@ -456,15 +624,14 @@ class Line:
             self._send_reply(reply, frame_end_s, t)
 
     def _send_reply(self, reply: bytes, frame_end_s: float, t: float) -> None:
-        turnaround_s = max(self.settings.turnaround_s, self.settings.silence_s)
+        turnaround_s = max(self.settings.turnaround_s, self._silence_s)
         delay_s = sum(f.delay_s(t) for f in self.faults)
         start_s = max(frame_end_s + turnaround_s + delay_s, self._board_tx_free_s, t)
         wire = bytes(reply)
         for fault in self.faults:
             wire = fault.filter_reply(wire, start_s)
-        char_s = self.settings.char_time_s
-        for i, byte in enumerate(wire):
-            self._to_master.append((start_s + (i + 1) * char_s, byte))
+        char_s = self._char_s
+        self._to_master.push(start_s, char_s, wire)
         self._board_tx_free_s = start_s + len(wire) * char_s
         self.stats.replies_sent += 1
         self.stats.reply_bytes += len(wire)
