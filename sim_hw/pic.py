@@ -8,6 +8,10 @@ Choices the spec leaves to the firmware:
 - RANGE_i: mm (rounded, at least 1), 0 = no echo within MAX_RANGE_MM, 0xFFFF = not fitted, disabled or
   faulted (plant.sensor_ok false at the ranging). AGE_i counts from the end of the last ranging of i,
   saturating at 65535; it reads 65535 for a channel never ranged or disabled.
+- A plant may offer `sonar_ranging(channel, max_range_m)`, a ranging whose `.value()` is computed
+  when first asked for (the world's is): the board keeps it and converts it to RANGE_i when the
+  register is read, so a reading overwritten unread costs nothing. Without it, `sonar_range` is
+  called at the end of each ranging.
 - ENABLE_MASK may only enable fitted channels (else 0x03). STATUS.RANGING is set while any channel is
   enabled; STATUS.BUS_FAULT follows the plant's optional `bus_fault()`.
 """
@@ -16,6 +20,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from typing import Any
 
 from firmware_protocol.errors import RegisterError
 from firmware_protocol.frames import ExceptionCode
@@ -66,6 +71,8 @@ class PicFirmware(RegisterBoard):
         self._holding: dict[str, int] = PIC_HOLDING.reset_values()
         self._holding["ENABLE_MASK"] = self.fitted_mask
         self._ranges = [RANGE_MISSING] * PIC_CHANNELS
+        # A channel's latest ranging not yet converted to RANGE_i: (ranging, MAX_RANGE_MM at its end).
+        self._pending: list[tuple[Any, int] | None] = [None] * PIC_CHANNELS
         self._measured_at: list[float | None] = [None] * PIC_CHANNELS
         self._sweep_seq = 0
         self._start_sweep(self._t)
@@ -131,9 +138,14 @@ class PicFirmware(RegisterBoard):
         channel = self._channel
         assert channel is not None
         self.rangings += 1
+        self._pending[channel] = None
+        max_mm = self._holding["MAX_RANGE_MM"]
         if self.plant.sensor_ok(channel):
-            echo = self.plant.sonar_range(channel, self._holding["MAX_RANGE_MM"] / 1000.0)
-            self._ranges[channel] = range_mm(echo, self._holding["MAX_RANGE_MM"])
+            lazy = getattr(self.plant, "sonar_ranging", None)
+            if lazy is not None:
+                self._pending[channel] = (lazy(channel, max_mm / 1000.0), max_mm)
+            else:
+                self._ranges[channel] = range_mm(self.plant.sonar_range(channel, max_mm / 1000.0), max_mm)
         else:
             self._ranges[channel] = RANGE_MISSING
         self._measured_at[channel] = t
@@ -149,6 +161,15 @@ class PicFirmware(RegisterBoard):
             s |= PicStatus.BUS_FAULT
         return s
 
+    def _range(self, channel: int) -> int:
+        """RANGE_i: the latest ranging, converted now if it was left pending."""
+        pending = self._pending[channel]
+        if pending is not None:
+            ranging, max_mm = pending
+            self._ranges[channel] = range_mm(ranging.value(), max_mm)
+            self._pending[channel] = None
+        return self._ranges[channel]
+
     def _age_ms(self, channel: int) -> int:
         at = self._measured_at[channel]
         if at is None:
@@ -158,7 +179,7 @@ class PicFirmware(RegisterBoard):
     def input_words(self, t: float) -> Mapping[int, int]:
         """Input registers 0..31 now."""
         enabled = self._holding["ENABLE_MASK"] & self.fitted_mask
-        ranges = tuple(self._ranges[i] if enabled >> i & 1 else RANGE_MISSING for i in range(PIC_CHANNELS))
+        ranges = tuple(self._range(i) if enabled >> i & 1 else RANGE_MISSING for i in range(PIC_CHANNELS))
         ages = tuple(self._age_ms(i) if enabled >> i & 1 else AGE_MAX_MS for i in range(PIC_CHANNELS))
         inputs = PicInputs(
             board_id=PIC_BOARD_ID,
@@ -190,5 +211,6 @@ class PicFirmware(RegisterBoard):
             for i in range(PIC_CHANNELS):
                 if not mask >> i & 1:
                     self._ranges[i] = RANGE_MISSING
+                    self._pending[i] = None
                     self._measured_at[i] = None
             self._start_sweep(t)

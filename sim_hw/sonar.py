@@ -7,6 +7,12 @@ echoes, then adds the scenario's bias and Gaussian noise and may drop the
 echo. Each channel draws from its own numpy Generator spawned from the
 scenario seed, so a channel's noise does not depend on how often the others
 fire: same seed, same ranges.
+
+A ranging draws its noise when it is fired but leaves the cone query until
+its value is first asked for (`Ranging.value()`): the PIC keeps only each
+channel's latest reading, so a reading overwritten before anyone reads it
+costs no geometry. The query is a pure function of the pose the ranging was
+fired at, so the value is the same whenever it is computed.
 """
 
 from __future__ import annotations
@@ -19,6 +25,52 @@ import numpy as np
 from sim_hw.chair import Pose
 from sim_hw.geometry import Echo, Surfaces, cone_echo
 from sim_hw.scenario import NoiseSpec, SensorMount, SonarSpec
+
+
+class Ranging:
+    """One ranging fired at a pose, its noise drawn; the echo geometry is computed on the first `value()`."""
+
+    __slots__ = ("_sonars", "_channel", "_pose", "_reach", "_limit", "_heard", "_error", "_value", "_done")
+
+    def __init__(
+        self,
+        sonars: SonarArray | None,
+        channel: int,
+        pose: Pose | None,
+        reach: float,
+        limit: float,
+        heard: bool,
+        error: float,
+    ) -> None:
+        self._sonars = sonars
+        self._channel = channel
+        self._pose = pose
+        self._reach = reach
+        self._limit = limit
+        self._heard = heard
+        self._error = error
+        self._value: float | None = None
+        self._done = sonars is None or not heard  # a dropout needs no geometry
+
+    @classmethod
+    def known(cls, value: float | None) -> Ranging:
+        """A ranging whose value is already known (a dead sensor's None)."""
+        ranging = cls(None, -1, None, 0.0, 0.0, False, 0.0)
+        ranging._value = value
+        return ranging
+
+    def value(self) -> float | None:
+        """Metres to the echo, None = no echo within the range."""
+        if not self._done:
+            sonars = self._sonars
+            assert sonars is not None and self._pose is not None
+            echo = sonars.true_echo(self._channel, self._pose, self._reach)
+            if echo is not None:
+                measured = max(echo.range_m + self._error, sonars.sonar.min_range)
+                self._value = measured if measured <= self._limit else None
+            self._done = True
+            self._sonars = None  # the world need not stay reachable from an old reading
+        return self._value
 
 
 class SonarArray:
@@ -38,7 +90,7 @@ class SonarArray:
         self.sonar = sonar
         streams = np.random.SeedSequence(seed).spawn(len(self.mounts))
         self._rngs = [np.random.default_rng(stream) for stream in streams]
-        self._last: list[float | None] = [None] * len(self.mounts)
+        self._last: list[Ranging] = [Ranging.known(None)] * len(self.mounts)
         self._fired = [False] * len(self.mounts)
         self.stuck = [False] * len(self.mounts)
         self.dead = [False] * len(self.mounts)
@@ -83,26 +135,27 @@ class SonarArray:
 
     def range(self, channel: int, pose: Pose, max_range_m: float) -> float | None:
         """One ranging of `channel` (metres, None = no echo within the range): what the PIC measures."""
+        return self.ranging(channel, pose, max_range_m).value()
+
+    def ranging(self, channel: int, pose: Pose, max_range_m: float) -> Ranging:
+        """One ranging of `channel` fired now at `pose`: its noise drawn, its value computed when asked."""
         if not 0 <= channel < len(self.mounts):
             raise IndexError(f"no sonar channel {channel}: the chair has {len(self.mounts)}")
         if self.dead[channel]:
-            return None
+            return Ranging.known(None)
         if self.stuck[channel] and self._fired[channel]:
             return self._last[channel]
         mount = self.mounts[channel]
         limit = min(mount.max_range, max_range_m)
         rng = self._rngs[channel]
+        noise = self.noise
         # Draw both numbers every ranging, echo or not, so a channel's stream
         # advances the same way whatever the world looks like.
-        heard = rng.random() >= self.noise.sonar_dropout
-        error = self.noise.sonar_bias + self.noise.sonar_sigma * float(rng.standard_normal())
+        heard = rng.random() >= noise.sonar_dropout
+        error = noise.sonar_bias + noise.sonar_sigma * float(rng.standard_normal())
         # Search a little beyond the limit: a far echo plus a negative error is heard.
-        reach = limit + max(0.0, -self.noise.sonar_bias) + 4.0 * self.noise.sonar_sigma
-        echo = self.true_echo(channel, pose, reach)
-        value: float | None = None
-        if heard and echo is not None:
-            measured = max(echo.range_m + error, self.sonar.min_range)
-            value = measured if measured <= limit else None
-        self._last[channel] = value
+        reach = limit + max(0.0, -noise.sonar_bias) + 4.0 * noise.sonar_sigma
+        ranging = Ranging(self, channel, pose, reach, limit, heard, error)
+        self._last[channel] = ranging
         self._fired[channel] = True
-        return value
+        return ranging

@@ -19,7 +19,7 @@ from sim_hw.chair import Chair, Pose
 from sim_hw.geometry import Footprint, Surfaces, build_surfaces, footprint_clearance
 from sim_hw.mapfile import MapSpec
 from sim_hw.scenario import ChairSpec, NoiseSpec, Scenario, ScenarioError, SonarSpec, UnmappedSpec
-from sim_hw.sonar import SonarArray
+from sim_hw.sonar import Ranging, SonarArray
 
 # A 24 V system of two 12 V AGM batteries, charged, at rest (about 2.12 V a cell).
 DEFAULT_BATTERY_MV = 25_400
@@ -197,6 +197,10 @@ class World:
     def sonar_range(self, channel: int, max_range_m: float) -> float | None:
         """One ranging of sonar `channel` now: metres, None = no echo within max_range_m."""
         return self.sonars.range(channel, self.chair.pose, max_range_m)
+
+    def sonar_ranging(self, channel: int, max_range_m: float) -> Ranging:
+        """One ranging of sonar `channel` fired now, its geometry left until `.value()` is asked for."""
+        return self.sonars.ranging(channel, self.chair.pose, max_range_m)
 
     def sensor_ok(self, channel: int) -> bool:
         """False when sonar `channel` is dead (the PIC reports 0xFFFF) or not fitted."""

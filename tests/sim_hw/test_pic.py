@@ -217,3 +217,51 @@ def test_a_range_that_rounds_to_zero_still_reads_as_an_echo() -> None:
     bench = Bench()
     bench.plant.ranges[0] = 0.0003
     assert bench.inputs(0.07).ranges_mm[0] == 1
+
+
+class EagerWorld:
+    """The world's PicPlant without `sonar_ranging`: the board ranges eagerly, as a plain plant makes it."""
+
+    def __init__(self, world: object) -> None:
+        self.world = world
+
+    def sonar_range(self, channel: int, max_range_m: float) -> float | None:
+        return self.world.sonar_range(channel, max_range_m)  # type: ignore[attr-defined]
+
+    def sensor_ok(self, channel: int) -> bool:
+        return self.world.sensor_ok(channel)  # type: ignore[attr-defined]
+
+
+def test_lazy_rangings_read_as_eager_ones_and_unread_ones_cost_no_geometry() -> None:
+    from pathlib import Path
+
+    from sim_hw.scenario import load_chair, load_scenario
+    from sim_hw.world import World
+
+    root = Path(__file__).resolve().parents[2]
+    chair = load_chair(root / "config" / "chair.toml")
+    scenario = load_scenario(root / "config" / "scenarios" / "paper-fig12.toml", chair)  # noisy sonars
+    lazy_world, eager_world = World.from_scenario(scenario, chair), World.from_scenario(scenario, chair)
+    queries = 0
+    cone = lazy_world.sonars.true_echo
+
+    def counted(*args: object, **kwargs: object) -> object:
+        nonlocal queries
+        queries += 1
+        return cone(*args, **kwargs)  # type: ignore[arg-type]
+
+    lazy_world.sonars.true_echo = counted  # type: ignore[method-assign]
+    lazy, eager = PicFirmware(lazy_world, 4), PicFirmware(EagerWorld(eager_world), 4)
+    reads = []
+    t = 0.0
+    for k in range(200):  # 4 s: the chair turns while the sonars fire
+        t += 0.02
+        for world in (lazy_world, eager_world):
+            world.step(0.02, (0.1, 0.2))
+        lazy.advance(t)
+        eager.advance(t)
+        if k % 50 == 49:  # the daemon reads about once a second
+            reads.append(t)
+            assert lazy.input_words(t) == eager.input_words(t)
+    assert lazy.rangings == eager.rangings >= 60
+    assert queries <= 4 * len(reads)  # only the latest ranging of each channel, when read
