@@ -104,6 +104,7 @@ class Cb405Firmware(RegisterBoard):
         self._estop = False
         self._fault = False
         self._joy = (0, 0)
+        self._sampled: tuple[object, ...] | None = None  # the plant inputs _sample last applied
         self._sample()
 
     @property
@@ -168,16 +169,21 @@ class Cb405Firmware(RegisterBoard):
     def next_event_time(self) -> float:
         """The next instant the board changes by itself (watchdog deadline, a wheel reaching its target);
         math.inf when it is at rest."""
-        events = []
+        now = self._t
+        best = math.inf
         deadline = self._watchdog_deadline()
-        if deadline is not None:
-            events.append(deadline)
-        accel = self._holding["ACCEL_LIMIT"]
-        for out, target in zip(self._out_mm_s, self._target_now()):
-            if out != target:
-                events.append(self._t + abs(target - out) / accel)
-        later = [e for e in events if e > self._t]
-        return min(later) if later else math.inf
+        if deadline is not None and deadline > now:
+            best = deadline
+        out = self._out_mm_s
+        target = self._target_now()
+        if out[0] != target[0] or out[1] != target[1]:
+            accel = self._holding["ACCEL_LIMIT"]
+            for i in (0, 1):
+                if out[i] != target[i]:
+                    end = now + abs(target[i] - out[i]) / accel
+                    if now < end < best:
+                        best = end
+        return best
 
     def _watchdog_deadline(self) -> float | None:
         if self._mode == Mode.AUTO and not self._tripped:
@@ -185,10 +191,20 @@ class Cb405Firmware(RegisterBoard):
         return None
 
     def _sample(self) -> None:
-        """Read the plant and apply what it forces: ESTOP, motor fault, joystick override."""
-        self._estop = bool(self.plant.estop_pressed())
-        self._fault = bool(self.plant.motor_fault())
-        x, y = self.plant.joystick()
+        """Read the plant and apply what it forces: ESTOP, motor fault, joystick override.
+
+        Applying the same inputs twice changes nothing (what they force is
+        already in force: only a register write or a reset could have undone
+        it, and both forget the inputs applied), so unchanged inputs return early.
+        """
+        plant = self.plant
+        inputs = (plant.estop_pressed(), plant.motor_fault(), plant.joystick())
+        if inputs == self._sampled:
+            return
+        self._sampled = inputs
+        self._estop = bool(inputs[0])
+        self._fault = bool(inputs[1])
+        x, y = inputs[2]
         self._joy = (_per_mille(x), _per_mille(y))
         if self._estop or self._fault:
             self._out_mm_s = [0.0, 0.0]
@@ -265,6 +281,7 @@ class Cb405Firmware(RegisterBoard):
     def write_holding(self, values: dict[str, int], t: float) -> None:
         """Apply a validated write: MODE rules first (refusing writes nothing), then the values, the mode,
         and, when CMD_SEQ is among them, the command (both setpoints together)."""
+        self._sampled = None  # JOY_DEADBAND or MODE may change what the plant's inputs force
         if "MODE" in values:
             self._check_mode_write(Mode(values["MODE"]))
         for name, value in values.items():
