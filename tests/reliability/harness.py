@@ -152,9 +152,12 @@ class Supervised:
         record = daemon.run_cycle()
         daemon.timer.advance(daemon.clock.now())
         total = self.board.commands_applied
-        fresh = min(total - self._applied_seen, len(self.board.applied_commands))
-        applied = list(self.board.applied_commands)[len(self.board.applied_commands) - fresh:] if fresh else []
+        log = self.board.applied_commands
+        fresh = min(total - self._applied_seen, len(log))
+        applied = list(log)[len(log) - fresh:] if fresh else []
         self._applied_seen = total
+        if not self.keep_history:
+            log.clear()  # read: a soak keeps nothing per cycle, not even the firmware's (bounded) log
         boards = daemon.status().get("boards", {})
         step = Step(
             k=record.k, t=record.t, mode=record.mode, reason=record.reason, cmd=record.cmd,

@@ -17,7 +17,6 @@ import gc
 import math
 import os
 import random
-import statistics
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -50,6 +49,7 @@ class Fault:
     k_event: int | None = None  # the first cycle that starts after `at`
     detected_k: int | None = None
     identifies_before: int = 0  # the daemon's identity checks of the board when the fault started
+    reason: str | None = None  # the daemon's reason when it detected the fault
     answered: bool = False
     problems: list[str] = field(default_factory=list)
 
@@ -73,7 +73,9 @@ class SoakReport:
     commands_applied: int = 0
     collisions: int = 0
     goals: int = 0
+    goals_abandoned: int = 0  # no progress for STUCK_S: a new goal instead
     arrivals: int = 0
+    travelled_m: float = 0.0  # the chair's true path length
     resumes: int = 0
     resumes_refused: int = 0
     cycle_errors: int = 0  # cycles that raised inside the daemon (it faults and carries on)
@@ -99,7 +101,7 @@ class SoakReport:
             f"holds without a fault       {self.holds_without_fault}",
             f"wrong commands applied      {self.wrong_commands_applied} (of {self.commands_applied} applied)",
             f"collisions                  {self.collisions}",
-            f"goals / arrivals            {self.goals} / {self.arrivals}; resumes {self.resumes} (refused {self.resumes_refused})",
+            f"goals / arrivals / given up {self.goals} / {self.arrivals} / {self.goals_abandoned}; travelled {self.travelled_m:.0f} m; resumes {self.resumes} (refused {self.resumes_refused})",
             f"cycle errors / crash        {self.cycle_errors} / {self.crashed or 'none'}",
             f"RSS MB start/end            {self.rss_mb_start:.1f} / {self.rss_mb_end:.1f}",
             f"RSS MB peak 1st/last hour   {self.rss_mb_peak_first_hour:.1f} / {self.rss_mb_peak_last_hour:.1f}",
@@ -115,6 +117,16 @@ def rss_mb() -> float:
             return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 1e6
     except (OSError, ValueError, IndexError):
         return math.nan
+
+
+def _quantile(histogram: list[int], q: float) -> float:
+    """The q-quantile of a histogram of 0.1 ms bins, in ms."""
+    total, seen = sum(histogram), 0
+    for i, n in enumerate(histogram):
+        seen += n
+        if seen >= q * total:
+            return (i + 0.5) / 10.0
+    return math.nan
 
 
 def _random_fault(rng: random.Random, at: float, sensors: int) -> dict[str, Any]:
@@ -154,7 +166,7 @@ def soak(hours: float, seed: int = 1, progress: Callable[[str], None] | None = N
     max_failures = config.faults.max_consecutive_failures
     total_cycles = int(round(hours * 3600.0 / period))
     wall0 = time.perf_counter()
-    cycle_ms: list[float] = []
+    cycle_ms = [0] * 10_000  # a histogram in 0.1 ms bins (a list of 86,400 floats would grow)
     rss_samples: list[tuple[float, float]] = []
     faults: list[Fault] = []
     with Supervised(WORLD, config, keep_history=False) as s:
@@ -196,6 +208,7 @@ def soak(hours: float, seed: int = 1, progress: Callable[[str], None] | None = N
         goal: tuple[float, float] | None = None
         best = (math.inf, 0.0)  # (closest distance to the goal so far, when)
         previous_mode = "idle"
+        previous_xy: tuple[float, float] | None = None
         k = 0
         try:
             while k < total_cycles:
@@ -204,9 +217,12 @@ def soak(hours: float, seed: int = 1, progress: Callable[[str], None] | None = N
                     best = (math.inf, emulator.now())
                 c0 = time.perf_counter()
                 step = s.step()
-                cycle_ms.append((time.perf_counter() - c0) * 1000.0)
+                cycle_ms[min(int((time.perf_counter() - c0) * 10_000.0), len(cycle_ms) - 1)] += 1
                 k += 1
                 now = emulator.now()
+                if previous_xy is not None:
+                    report.travelled_m += math.dist(previous_xy, step.truth[:2])
+                previous_xy = step.truth[:2]
                 if step.reason and step.reason.startswith("cycle raised"):
                     report.cycle_errors += 1
                 # a fault whose start this cycle is the first to see
@@ -234,6 +250,7 @@ def soak(hours: float, seed: int = 1, progress: Callable[[str], None] | None = N
                         held_since_k = k
                         if active is not None and active.detected_k is None:
                             active.detected_k = k
+                            active.reason = step.reason
                             latency = k - (active.k_event or k)
                             active.answered = latency <= active.allowance and (step.cmd is None or not any(step.cmd))
                             if not active.answered:
@@ -257,8 +274,8 @@ def soak(hours: float, seed: int = 1, progress: Callable[[str], None] | None = N
                     end = active.end if active is not None else step.t
                     if now >= end + RESUME_AFTER_CYCLES * period:
                         board = active.spec.get("board") if active is not None else None
-                        if board and active is not None and active.kind in ("board_silent", "unplug", "line_noise") \
-                                and active.detected_k is not None:
+                        if board and active is not None and active.detected_k is not None \
+                                and (active.reason or "").startswith(f"{board} not answering"):
                             # the board came back: re-opened and re-checked, without restarting the daemon
                             if s.identifies[board] <= active.identifies_before:
                                 active.problems.append(f"{board} not re-checked after it came back")
@@ -288,10 +305,9 @@ def soak(hours: float, seed: int = 1, progress: Callable[[str], None] | None = N
                     if d < best[0] - 0.5:
                         best = (d, now)
                     elif now - best[1] > STUCK_S:
-                        reply = s.control("stop")
-                        if reply.get("ok"):
-                            s.control("resume")  # stopped -> idle (no goal): a new goal next cycle
-                        goal = None
+                        report.goals_abandoned += 1
+                        goal = new_goal()  # a goal is taken while driving: the old one is dropped
+                        best = (math.inf, now)
                 if k % 600 == 0:
                     rss_samples.append((now, rss_mb()))
                     s.prune_sent(now - 30.0)
@@ -319,9 +335,9 @@ def soak(hours: float, seed: int = 1, progress: Callable[[str], None] | None = N
             report.faults_not_detected_allowed += 1
         report.problems += [f"{f.kind} at {f.at:.1f} {f.spec}: {p}" for p in f.problems if p != "overlapped a hold"]
     report.wall_s = time.perf_counter() - wall0
-    if cycle_ms:
-        report.cycle_ms_p50 = statistics.median(cycle_ms)
-        report.cycle_ms_p99 = sorted(cycle_ms)[int(0.99 * (len(cycle_ms) - 1))]
+    if any(cycle_ms):
+        report.cycle_ms_p50 = _quantile(cycle_ms, 0.5)
+        report.cycle_ms_p99 = _quantile(cycle_ms, 0.99)
     if rss_samples:
         warm = [r for t, r in rss_samples if t >= 600.0] or [rss_samples[-1][1]]
         report.rss_mb_start = warm[0]
