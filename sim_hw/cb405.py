@@ -131,6 +131,13 @@ class Cb405Firmware(RegisterBoard):
         """(left, right) speeds the motor controller drives now, m/s of the board's configured wheels."""
         return (self._out_mm_s[0] / 1000.0, self._out_mm_s[1] / 1000.0)
 
+    def ramping(self) -> bool:
+        """Whether a wheel output is moving toward its target now (linearly, until next_event_time())."""
+        if self._estop or self._fault:
+            return False
+        target = self._target_now()
+        return self._out_mm_s[0] != target[0] or self._out_mm_s[1] != target[1]
+
     def status(self) -> Cb405Status:
         """The STATUS bits now."""
         s = Cb405Status(0)

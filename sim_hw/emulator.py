@@ -73,7 +73,7 @@ class Emulator:
     ) -> None:
         if not (ramp_step_s > 0.0 and motion_step_s > 0.0):
             raise ValueError("emulator: ramp_step_s and motion_step_s must be > 0")
-        self.world = world
+        self._world = world
         self.clock = clock or LockstepClock()
         if cb405 is None:
             cb405 = Cb405Firmware(world)
@@ -81,8 +81,9 @@ class Emulator:
             if sensor_count is None:
                 raise ValueError("emulator: give sensor_count (or a PicFirmware)")
             pic = PicFirmware(world, sensor_count, ranging_time_s)
-        self.cb405 = cb405
-        self.pic = pic
+        self._cb405 = cb405
+        self._pic = pic
+        self._ramping = getattr(cb405, "ramping", None)  # whether its wheel outputs are changing
         self.boards: dict[str, Any] = {"cb405": cb405, "pic": pic}
         self.seed = seed
         self.ramp_step_s = float(ramp_step_s)
@@ -100,11 +101,12 @@ class Emulator:
                 on_board_reset=pic.reset, wire_log=self.wire_log,
             ),
         }
+        self._line_list = list(self.lines.values())
         self.schedule = EventSchedule()
         schedule_events(events, self, seed, schedule=self.schedule)
         self._world_t = self.clock.now()
         self._speeds_may_change = True
-        self.collision_at_s: float | None = None
+        self._collision_at_s: float | None = None
         # The smallest footprint clearance seen while moving (see _after_motion for its cost and accuracy).
         self.track_clearance = track_clearance
         self.min_clearance_m = math.inf
@@ -199,13 +201,42 @@ class Emulator:
         except KeyError:
             raise ValueError(f"no board {board!r} (boards: {', '.join(BOARDS)})") from None
 
+    # ------------------------------------------------------------ what outsiders see
+    # Between the instants where something happens the world and the boards may lag behind the
+    # clock (see advance_to); whoever looks at them from outside sees them caught up to now.
+    @property
+    def world(self) -> World:
+        """The world, moved to now."""
+        self._catch_up()
+        return self._world
+
+    @property
+    def cb405(self) -> Any:
+        """The CB405's firmware, advanced to now."""
+        self._catch_up()
+        return self._cb405
+
+    @property
+    def pic(self) -> Any:
+        """The PIC's firmware, advanced to now."""
+        self._catch_up()
+        return self._pic
+
+    def _catch_up(self) -> None:
+        """Bring the world and the boards to the clock's now (nothing is due before it)."""
+        now = self.clock.now()
+        if self._world_t < now:
+            self._move_world_to(now)
+            self._cb405.advance(now)
+            self._pic.advance(now)
+
     def next_event_time(self) -> float:
         """The next instant anything but a byte in flight changes state."""
         return min(
             self.lines["cb405"].next_board_event_time(),
             self.lines["pic"].next_board_event_time(),
-            self.cb405.next_event_time(),
-            self.pic.next_event_time(),
+            self._cb405.next_event_time(),
+            self._pic.next_event_time(),
             self.schedule.next_time(),
         )
 
@@ -218,30 +249,45 @@ class Emulator:
         return self.clock.now()
 
     def advance_to(self, t: float) -> None:
-        """Run the world, the boards, the events and both lines up to `t`."""
+        """Run the world, the boards, the events and both lines up to `t`.
+
+        An instant where nothing but bytes arrive (`t` itself, before any
+        event) moves the clock and the lines only: the world and the boards
+        are moved when something next happens, or when they are looked at
+        (`world`, `cb405`, `pic`, `true_pose()`, ...), in the same steps.
+        """
         if not math.isfinite(t):
             raise EmulatorError(f"emulator: cannot advance to {t!r}")
-        now = self.clock.now()
+        clock = self.clock
+        now = clock.now()
         if t < now:
             return
+        cb405, pic, lines = self._cb405, self._pic, self._line_list
         repeats = 0
         while True:
-            t_next = min(self.next_event_time(), t)
+            t_event = self.next_event_time()
+            t_next = t_event if t_event < t else t
             if t_next < now:
                 t_next = now
             repeats = repeats + 1 if t_next == now else 0
             if repeats > _MAX_EVENTS_AT_ONE_INSTANT:
                 raise EmulatorError(f"emulator: components keep asking to run at t = {now!r} s")
-            self.clock.wait_until(t_next)
+            clock.wait_until(t_next)
+            if t_event > t_next:
+                # nothing is due: only bytes move (they change nothing outside their line)
+                clock.advance_to(t_next)
+                for line in lines:
+                    line.advance(t_next)
+                return
             self._move_world_to(t_next)
-            self.cb405.advance(t_next)
-            self.pic.advance(t_next)
-            self.clock.advance_to(t_next)
+            cb405.advance(t_next)
+            pic.advance(t_next)
+            clock.advance_to(t_next)
             if self.schedule.run_due(t_next):
                 # an event changed the plant (joystick, estop, sensors): the boards see it at once
-                self.cb405.advance(t_next)
-                self.pic.advance(t_next)
-            for line in self.lines.values():
+                cb405.advance(t_next)
+                pic.advance(t_next)
+            for line in lines:
                 line.advance(t_next)
             # whatever ran at this instant may have changed a setpoint, a mode or the joystick
             self._speeds_may_change = True
@@ -255,32 +301,34 @@ class Emulator:
         The board is advanced first over each step, so the world moves with the
         mean of the wheel speeds at both ends: exact for a linear ramp.
         """
+        cb405, world = self._cb405, self._world
         while self._world_t < t:
-            before = tuple(self.cb405.wheel_output())
+            before = tuple(cb405.wheel_output())
             moving = before != (0.0, 0.0)
-            if self._speeds_may_change:
+            if self._speeds_may_change and (self._ramping is None or self._ramping()):
                 limit = self.ramp_step_s
             elif moving:
                 limit = self.motion_step_s
             else:
                 limit = math.inf
             t_step = min(t, self._world_t + limit)
-            self.cb405.advance(t_step)
-            after = tuple(self.cb405.wheel_output())
-            self.world.step(t_step - self._world_t, ((before[0] + after[0]) / 2.0, (before[1] + after[1]) / 2.0))
+            cb405.advance(t_step)
+            after = tuple(cb405.wheel_output())
+            world.step(t_step - self._world_t, ((before[0] + after[0]) / 2.0, (before[1] + after[1]) / 2.0))
             self._world_t = t_step
             self._speeds_may_change = after != before
             if moving or after != (0.0, 0.0):
                 self._after_motion(t_step)
 
     def _after_motion(self, t: float) -> None:
-        if self.collision_at_s is None and self.world.collided is not None:
-            self.collision_at_s = t
+        world = self._world
+        if self._collision_at_s is None and world.collided is not None:
+            self._collision_at_s = t
         if not self.track_clearance:
             return
         # The clearance shrinks at most by how far the footprint moved since the last exact query, so
         # query again only when that bound says a new minimum (within tolerance) is possible.
-        pose = self.world.pose
+        pose = world.pose
         last = self._clearance_pose
         self._moved_m += math.hypot(pose[0] - last[0], pose[1] - last[1]) + self._reach_m * abs(
             math.remainder(pose[2] - last[2], math.tau)
@@ -289,18 +337,25 @@ class Emulator:
         tolerance_m = CLEARANCE_TOLERANCE_M + CLEARANCE_TOLERANCE_FRACTION * self.min_clearance_m
         if self._clearance_m - self._moved_m >= self.min_clearance_m - tolerance_m:
             return
-        self._clearance_m = float(self.world.min_clearance())
+        self._clearance_m = float(world.min_clearance())
         self._moved_m = 0.0
         self.min_clearance_m = min(self.min_clearance_m, self._clearance_m)
 
     @property
+    def collision_at_s(self) -> float | None:
+        """When the chair first touched something (the end of the physics step that found it), or None."""
+        self._catch_up()
+        return self._collision_at_s
+
+    @property
     def collided(self) -> bool:
         """Whether the chair has touched anything so far (latched)."""
-        return self.world.collided is not None
+        return self.world.collided is not None  # caught up: a touch since the last event counts
 
     # ------------------------------------------------------------ what events do
     def reset_board(self, board: str, t: float) -> None:
         """Power-cycle one board: its firmware resets, its line forgets what was in flight."""
+        self._catch_up()
         self.line(board).reset_board(t)
 
     def set_joystick(self, x: float, y: float) -> None:
@@ -361,7 +416,8 @@ class Emulator:
     def min_clearance(self) -> float:
         """Smallest footprint clearance so far (m): exact now, and along the way to within
         CLEARANCE_TOLERANCE_M + CLEARANCE_TOLERANCE_FRACTION of itself (0 once it touched)."""
-        return min(self.min_clearance_m, float(self.world.min_clearance()))
+        world = self.world  # caught up first: that may lower min_clearance_m
+        return min(self.min_clearance_m, float(world.min_clearance()))
 
     def true_pose(self) -> tuple[float, float, float]:
         """The chair's true pose (x, y, theta), for telemetry's `truth` and the evaluation."""
