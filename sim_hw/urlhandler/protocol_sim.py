@@ -77,12 +77,12 @@ class Serial(SerialBase):
         if self._emulator is None:
             return
         try:
-            self._emulator.line(self._board).configure(
-                baudrate=int(self._baudrate),
-                parity=str(self._parity),
-                bytesize=int(self._bytesize),
-                stopbits=float(self._stopbits),
-            )
+            line = self._emulator.line(self._board)
+            wanted = (int(self._baudrate), str(self._parity), int(self._bytesize), float(self._stopbits))
+            now = line.settings
+            if (now.baudrate, now.parity, now.bytesize, float(now.stopbits)) == wanted:
+                return  # a timeout change (every read of the link sets one) leaves the wire as it is
+            line.configure(baudrate=wanted[0], parity=wanted[1], bytesize=wanted[2], stopbits=wanted[3])
         except ValueError as exc:
             raise SerialException(f"{self.portstr}: {exc}") from exc
 
