@@ -40,7 +40,8 @@ def mutated_bytes(seed: bytes, max_edits: int = 8) -> st.SearchStrategy[bytes]:
 _SYNTAX = list('[]{}=,."\'#\n\t -+_:0123456789eEtrufalsninf') + ["é", "\u2028", "\x00", "\x7f"]
 
 
-def _apply_text_edits(text: str, edits: list[tuple[str, float, int, int]]) -> str:
+def apply_text_edits(text: str, edits: list[tuple[str, float, int, int]]) -> str:
+    """`text` after each edit in turn, with characters that matter to TOML and JSON (stays valid text)."""
     chars = list(text)
     for kind, where, code, run in edits:
         i = min(int(where * len(chars)), max(len(chars) - 1, 0))
@@ -58,4 +59,4 @@ def _apply_text_edits(text: str, edits: list[tuple[str, float, int, int]]) -> st
 
 def mutated_text(seed: str, max_edits: int = 8) -> st.SearchStrategy[str]:
     """`seed` with 1..max_edits character-level edits that keep it valid UTF-8 text."""
-    return st.lists(_edits, min_size=1, max_size=max_edits).map(lambda edits: _apply_text_edits(seed, edits))
+    return st.lists(_edits, min_size=1, max_size=max_edits).map(lambda edits: apply_text_edits(seed, edits))
