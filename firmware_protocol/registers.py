@@ -129,6 +129,10 @@ class RegisterMap:
                 if a in self._by_address:
                     raise ValueError(f"{board}: {r.name} overlaps {self._by_address[a].name} at 0x{a:03X}")
                 self._by_address[a] = r
+        # (name, address, width, signed) of every register in address order, for the block codecs.
+        self.codec: tuple[tuple[str, int, int, bool], ...] = tuple(
+            (r.name, r.address, r.width, r.kind in ("i16", "i32")) for r in self.registers
+        )
 
     def __iter__(self):  # type: ignore[no-untyped-def]
         return iter(self.registers)
@@ -266,17 +270,29 @@ def _words_to_fields(block: RegisterMap, values: Sequence[int], count: int) -> d
         if not isinstance(v, int) or not 0 <= v <= 0xFFFF:
             raise RegisterError(f"{block.board} input register {i} is not a u16: {v!r}")
     out: dict[str, int] = {}
-    for reg in block:
-        if reg.address + reg.width <= count:
-            out[reg.name] = reg.from_words(values[reg.address : reg.address + reg.width])
+    for name, address, width, signed in block.codec:  # Register.from_words, unrolled
+        if address + width > count:
+            continue
+        if width == 2:
+            raw = (values[address] << 16) | values[address + 1]
+            out[name] = raw - (1 << 32) if signed and raw & 0x80000000 else raw
+        else:
+            raw = values[address]
+            out[name] = raw - (1 << 16) if signed and raw & 0x8000 else raw
     return out
 
 
 def _fields_to_words(block: RegisterMap, named: dict[str, int], count: int) -> list[int]:
     words = [0] * count
-    for reg in block:
-        if reg.name in named:
-            words[reg.address : reg.address + reg.width] = reg.to_words(int(named[reg.name]))
+    for name, address, width, _ in block.codec:  # Register.to_words, unrolled
+        if name in named:
+            value = int(named[name])
+            if width == 2:
+                raw = value & 0xFFFFFFFF
+                words[address] = raw >> 16
+                words[address + 1] = raw & 0xFFFF
+            else:
+                words[address] = value & 0xFFFF
     return words
 
 
@@ -304,6 +320,9 @@ class Cb405Inputs:
     mode_active: Mode
 
 
+_CB405_FIELDS = tuple((f.name, f.name.upper()) for f in fields(Cb405Inputs))
+
+
 def decode_cb405_inputs(values: Sequence[int]) -> Cb405Inputs:
     """Cb405Inputs from the 14 raw values of a read of input registers 0..13."""
     f = _words_to_fields(CB405_INPUTS, values, CB405_INPUT_COUNT)
@@ -316,7 +335,7 @@ def decode_cb405_inputs(values: Sequence[int]) -> Cb405Inputs:
 
 def encode_cb405_inputs(inputs: Cb405Inputs) -> list[int]:
     """The 14 raw values of input registers 0..13 (32-bit values wrap, signed ones in two's complement)."""
-    named = {f.name.upper(): int(getattr(inputs, f.name)) for f in fields(inputs)}
+    named = {upper: int(getattr(inputs, name)) for name, upper in _CB405_FIELDS}
     return _fields_to_words(CB405_INPUTS, named, CB405_INPUT_COUNT)
 
 

@@ -13,7 +13,7 @@ lost port (`LinkLost`) stays lost until `reopen()` succeeds.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from enum import StrEnum
 from typing import Any
 
@@ -195,7 +195,8 @@ class BoardLink:
 
     def summary(self) -> dict[str, object]:
         """Health and counters, for telemetry and the status command."""
-        return {"name": self.name, "url": self.url, "health": str(self.health), **asdict(self.counters)}
+        # The counters are flat ints: their __dict__ is what asdict() would build, at a tenth of its cost.
+        return {"name": self.name, "url": self.url, "health": str(self.health), **vars(self.counters)}
 
     # ----- transactions
     def transact(self, request: object) -> Any:
