@@ -79,6 +79,8 @@ def read_toml(path: Path) -> dict[str, Any]:
         raise ScenarioError(path, "", f"cannot be read ({err.strerror})") from None
     except tomllib.TOMLDecodeError as err:
         raise ScenarioError(path, "", f"not valid TOML: {err}") from None
+    except UnicodeDecodeError as err:  # tomllib decodes the whole file before parsing it
+        raise ScenarioError(path, "", f"not valid UTF-8 (TOML must be): byte {err.start}: {err.reason}") from None
     except RecursionError:
         raise ScenarioError(path, "", "not valid TOML: nested too deeply") from None
 

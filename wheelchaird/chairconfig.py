@@ -111,6 +111,10 @@ def read_toml(path: Path | str) -> dict:
         raise ConfigError(f"{p}: cannot read: {exc.strerror or exc}") from exc
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{p}: not valid TOML: {exc}") from exc
+    except UnicodeDecodeError as exc:  # tomllib decodes the whole file before parsing it
+        raise ConfigError(f"{p}: not valid UTF-8 (TOML must be): byte {exc.start}: {exc.reason}") from exc
+    except RecursionError as exc:  # tomllib recurses once per nesting level of an array or inline table
+        raise ConfigError(f"{p}: not valid TOML: nested too deeply") from exc
 
 
 def load_chair(path: Path | str) -> ChairConfig:

@@ -46,6 +46,9 @@ def _relative(value: Any, info: ValidationInfo) -> Any:
     """A relative path is relative to the config file's directory (context 'base')."""
     if value is None:
         return None
+    if not isinstance(value, (str, Path)):
+        # pydantic turns only ValueError into a field error; Path(3) would raise TypeError.
+        raise ValueError(f"must be a path (a string), not {type(value).__name__}")
     base = (info.context or {}).get("base")
     path = Path(value)
     if base is not None and not path.is_absolute():
@@ -174,9 +177,18 @@ def _check_watchdog(config: DaemonConfig, path: Path | str) -> None:
         )
 
 
+def _is_file(file: Path) -> bool:
+    # is_file() lets some OSErrors through (ENAMETOOLONG for a component over 255 bytes, ELOOP...):
+    # a path the system cannot even look up is a file that is not there.
+    try:
+        return Path(file).is_file()
+    except OSError:
+        return False
+
+
 def _check_files(config: DaemonConfig, path: Path | str) -> None:
     named = {"map": config.map, "chair": config.chair, "fuzzy.avoid": config.fuzzy.avoid, "fuzzy.seek": config.fuzzy.seek}
-    problems = [f"{path}: {field}: file not found: {file}" for field, file in named.items() if not Path(file).is_file()]
+    problems = [f"{path}: {field}: file not found: {file}" for field, file in named.items() if not _is_file(file)]
     if problems:
         raise ConfigError("\n".join(problems))
 

@@ -2,9 +2,8 @@
 
 Each loader may raise only its documented error: wheelchaird's loaders `ConfigError`
 (wheelchaird/errors.py), sim_hw's `ScenarioError` (sim_hw/mapfile.py). Anything else
-(KeyError, TypeError, UnicodeDecodeError, OSError...) is a bug; the known ones are
-pinned below as strict xfails with a deterministic input, so they stay visible and the
-marker has to go when they are fixed.
+(KeyError, TypeError, UnicodeDecodeError, OSError...) is a bug; the ones found so far
+are pinned below with a deterministic input, kept as regression tests now they are fixed.
 """
 
 from __future__ import annotations
@@ -84,37 +83,24 @@ def test_mutated_config_values_raise_only_config_error(config_copy: Path, doc: d
                 raise
 
 
-@pytest.mark.xfail(strict=True, raises=TypeError,
-                   reason="BUG wheelchaird/config.py _relative: a path field that is not a string "
-                   "(map = false, chair = 3, fuzzy.avoid = []) raises TypeError from Path() inside a "
-                   "mode='before' validator; pydantic only converts ValueError/AssertionError")
 def test_config_with_non_string_map_raises_config_error(config_copy: Path) -> None:
     path = _write(config_copy / "fuzzed.toml", CONFIG_TEXT.replace('"maps/bedroom.toml"', "false"))
     with pytest.raises(ConfigError):
         load_config(path)
 
 
-@pytest.mark.xfail(strict=True, raises=UnicodeDecodeError,
-                   reason="BUG wheelchaird/chairconfig.py read_toml: invalid UTF-8 leaks UnicodeDecodeError "
-                   "(tomllib.load decodes before parsing; only TOMLDecodeError is caught)")
 def test_config_with_invalid_utf8_raises_config_error(config_copy: Path) -> None:
     path = _write(config_copy / "fuzzed.toml", CONFIG_TEXT.encode().replace(b"bedroom", b"bed\xffroom"))
     with pytest.raises(ConfigError):
         load_config(path)
 
 
-@pytest.mark.xfail(strict=True, raises=OSError,
-                   reason="BUG wheelchaird/config.py _check_files: Path.is_file() raises OSError(ENAMETOOLONG) "
-                   "for a path component over 255 bytes instead of 'file not found'")
 def test_config_with_overlong_map_path_raises_config_error(config_copy: Path) -> None:
     path = _write(config_copy / "fuzzed.toml", CONFIG_TEXT.replace('"maps/bedroom.toml"', '"' + "m" * 300 + '"'))
     with pytest.raises(ConfigError):
         load_config(path)
 
 
-@pytest.mark.xfail(strict=True, raises=RecursionError,
-                   reason="BUG wheelchaird/chairconfig.py read_toml (and sim_hw/mapfile.py read_toml): deeply "
-                   "nested arrays make tomllib recurse past the limit; RecursionError is not turned into ConfigError")
 def test_config_with_deeply_nested_array_raises_config_error(config_copy: Path) -> None:
     path = _write(config_copy / "fuzzed.toml", CONFIG_TEXT + "\nzz = " + "[" * 5000 + "]" * 5000 + "\n")
     with pytest.raises(ConfigError):
@@ -194,9 +180,6 @@ def test_mutated_scenario_values_raise_only_scenario_error(config_copy: Path, so
         assert sensor is None or 0 <= sensor < len(SIM_CHAIR.sensors)
 
 
-@pytest.mark.xfail(strict=True, raises=UnicodeDecodeError,
-                   reason="BUG sim_hw/mapfile.py read_toml: invalid UTF-8 leaks UnicodeDecodeError "
-                   "(only TOMLDecodeError and OSError are caught)")
 def test_scenario_with_invalid_utf8_raises_scenario_error(config_copy: Path) -> None:
     text = SCENARIOS[0].read_bytes().replace(b"name", b"n\xc3\x28me", 1)
     path = _write(config_copy / "scenarios" / "fuzzed.toml", text)
