@@ -150,7 +150,10 @@ def _describe(err: ValidationError) -> str:
 def parse_request(line: bytes | str) -> Request:
     """The request on one line (a `Request` model), or `RequestError` saying what is wrong."""
     if isinstance(line, str):
-        line = line.encode("utf-8")
+        try:
+            line = line.encode("utf-8")
+        except UnicodeEncodeError as err:  # a lone surrogate: no UTF-8 (and no JSON) can carry it
+            raise RequestError(f"not valid UTF-8: character {err.start} is a lone surrogate") from None
     try:
         return _REQUEST.validate_json(line)
     except ValidationError as err:

@@ -84,10 +84,6 @@ def test_every_command_with_random_fields_raises_only_request_error(cmd: str, fi
     _parse(json.dumps(dict(fields, cmd=cmd)))
 
 
-@pytest.mark.xfail(strict=True, raises=UnicodeEncodeError,
-                   reason="BUG wheelchaird/control.py parse_request: a str line with a lone surrogate "
-                   "(e.g. from a client's json.loads of '\\\\ud800') raises UnicodeEncodeError from "
-                   "line.encode('utf-8') instead of RequestError")
 def test_str_with_lone_surrogate_raises_request_error() -> None:
     with pytest.raises(RequestError):
         parse_request('{"cmd": "stop", "x": "\ud800"}')
