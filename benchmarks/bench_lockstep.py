@@ -6,10 +6,12 @@ Each scenario (default config/scenarios/paper-fig12.toml and bench-straight)
 is run end to end in lock-step through `wheelchaird.emulate.EmulatedRun`, the
 same wiring as `wheelchaird --emulate --fast`, telemetry written to a
 temporary file. Printed: emulated control cycles (T = the config's period,
-1 s) per wall second, best of `--repeat` runs without the profiler. Then one
-run under cProfile, and the wall time split by component from the
-cumulative times of the functions that enter each one (a component's own
-callees in another component are subtracted, so the parts add up):
+1 s) per wall second and per CPU second (the steadier figure on a busy
+machine), best of `--repeat` runs. Then the time of one run split, without a
+profiler, between the emulator (inside the sim:// port calls and the
+emulated clock) and the daemon's own work; then one run under cProfile, its
+functions' own time summed by component (a library function counts for the
+component that called it most):
 
 - emulator world: physics, collisions, sonar cones (sim_hw.world / chair / sonar / geometry),
 - boards: the emulated firmware and its Modbus slave (sim_hw.cb405 / pic / slave),
@@ -81,6 +83,65 @@ def component_of(filename: str) -> str | None:
     return None
 
 
+class EmulatorStopwatch:
+    """Wall time spent inside the emulator: the sim:// port calls and the daemon's emulated clock.
+
+    Installed by wrapping those methods for the duration of a `with`; what is
+    not in them is the daemon's own work (cycle, links, decoders, telemetry).
+    A nested call (a port call inside the clock, say) is counted once.
+    """
+
+    def __init__(self) -> None:
+        self.seconds = 0.0
+        self._depth = 0
+        self._saved: list[tuple[Any, str, Any]] = []
+
+    def _wrap(self, cls: Any, name: str) -> None:
+        original = cls.__dict__[name]
+        watch = self
+
+        if isinstance(original, property):
+            getter = original.fget
+
+            def timed_get(obj: Any) -> Any:
+                return watch._timed(getter, obj)
+
+            setattr(cls, name, property(timed_get, original.fset))
+        else:
+
+            def timed(*args: Any, **kwargs: Any) -> Any:
+                return watch._timed(original, *args, **kwargs)
+
+            setattr(cls, name, timed)
+        self._saved.append((cls, name, original))
+
+    def _timed(self, fn: Any, *args: Any, **kwargs: Any) -> Any:
+        if self._depth:
+            return fn(*args, **kwargs)
+        self._depth += 1
+        start = time.perf_counter()
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            self.seconds += time.perf_counter() - start
+            self._depth -= 1
+
+    def __enter__(self) -> EmulatorStopwatch:
+        from sim_hw.emulator import EmulatorClock
+        from sim_hw.urlhandler.protocol_sim import Serial
+
+        for name in ("read", "write", "reset_input_buffer", "reset_output_buffer", "flush", "in_waiting"):
+            self._wrap(Serial, name)
+        for name in ("now", "sleep_until"):
+            self._wrap(EmulatorClock, name)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for cls, name, original in reversed(self._saved):
+            setattr(cls, name, original)
+        self._saved.clear()
+
+
 def one_run(scenario: Path, telemetry_dir: Path) -> tuple[float, float, int, float, str]:
     """(wall seconds, CPU seconds, cycles, emulated seconds, outcome) of one lock-step run of the scenario.
 
@@ -110,10 +171,8 @@ def one_run(scenario: Path, telemetry_dir: Path) -> tuple[float, float, int, flo
 
 
 def breakdown(stats: pstats.Stats) -> dict[str, float]:
-    """Wall seconds by component: inclusive time of each component's entry points minus nested components."""
-    # Exclusive (tottime) seconds of each function, attributed to the innermost enclosing component:
-    # walk each function's own time up its callers is not possible from pstats, so attribute by the
-    # function's own file, falling back to the nearest caller with a component.
+    """Seconds by component: each function's own time, given to the component of its file or, for a
+    library function (numpy, json, builtins), to that of the caller that spent the most time in it."""
     raw: dict[Any, Any] = stats.stats  # type: ignore[attr-defined]
     memo: dict[Any, str] = {}
 
@@ -147,41 +206,51 @@ def main() -> None:
     parser.add_argument("--top", type=int, default=0, help="also print the K functions with the most own time")
     args = parser.parse_args()
     configure_logging("error", sys.stderr)
-    tmp = Path(tempfile.mkdtemp(prefix="bench-lockstep-"))
     print(f"load average at start {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
-    for scenario in args.scenarios:
-        best: tuple[float, float, int, float, str] | None = None
-        walls = []
-        for _ in range(max(1, args.repeat)):
-            result = one_run(scenario, tmp)
-            walls.append(result[0])
-            if best is None or result[0] < best[0]:
-                best = result
-        assert best is not None
-        wall, cpu, cycles, emulated_s, outcome = best
-        print(
-            f"{scenario.stem:16s} {outcome:9s} {cycles:5d} cycles ({emulated_s:6.1f} s emulated) in {wall:6.3f} s wall "
-            f"({cpu:6.3f} s CPU): {cycles / wall:6.0f} cycles per wall second ({cycles / cpu:6.0f} per CPU second), "
-            f"{emulated_s / wall:6.0f} x real time; an hour of driving in {3600 / (cycles / wall):5.1f} s "
-            f"(runs: {', '.join(f'{w:.3f}' for w in walls)} s)"
-        )
-        if args.no_profile:
-            continue
-        profiler = cProfile.Profile()
-        profiler.enable()
-        p_wall, _, p_cycles, _, _ = one_run(scenario, tmp)
-        profiler.disable()
-        stats = pstats.Stats(profiler, stream=io.StringIO())
-        parts = breakdown(stats)
-        total = sum(parts.values()) or 1.0
-        print(f"  under cProfile {p_wall:.3f} s; own time by component (per cycle, share):")
-        for name, seconds in sorted(parts.items(), key=lambda kv: -kv[1]):
-            print(f"    {name:16s} {seconds / max(p_cycles, 1) * 1e6:8.0f} us  {seconds / total:6.1%}")
-        if args.top:
-            out = io.StringIO()
-            pstats.Stats(profiler, stream=out).sort_stats("tottime").print_stats(args.top)
-            print(out.getvalue())
+    with tempfile.TemporaryDirectory(prefix="bench-lockstep-") as name:
+        for scenario in args.scenarios:
+            measure(scenario, Path(name), args)
     print(f"load average at end {os.getloadavg()[0]:.2f}")
+
+
+def measure(scenario: Path, tmp: Path, args: argparse.Namespace) -> None:
+    """The best of `args.repeat` timed runs of one scenario, then (unless --no-profile) its breakdown."""
+    best: tuple[float, float, int, float, str] | None = None
+    walls = []
+    for _ in range(max(1, args.repeat)):
+        result = one_run(scenario, tmp)
+        walls.append(result[0])
+        if best is None or result[0] < best[0]:
+            best = result
+    assert best is not None
+    wall, cpu, cycles, emulated_s, outcome = best
+    print(
+        f"{scenario.stem:16s} {outcome:9s} {cycles:5d} cycles ({emulated_s:6.1f} s emulated) in {wall:6.3f} s wall "
+        f"({cpu:6.3f} s CPU): {cycles / wall:6.0f} cycles per wall second ({cycles / cpu:6.0f} per CPU second), "
+        f"{emulated_s / wall:6.0f} x real time; an hour of driving in {3600 / (cycles / wall):5.1f} s "
+        f"(runs: {', '.join(f'{w:.3f}' for w in walls)} s)"
+    )
+    with EmulatorStopwatch() as watch:
+        s_wall, _, s_cycles, _, _ = one_run(scenario, tmp)
+    per = 1e3 / max(s_cycles, 1)
+    print(f"  split (no profiler, one run): emulator and its ports {watch.seconds * per:.3f} ms a cycle, "
+          f"the daemon's own work {(s_wall - watch.seconds) * per:.3f} ms a cycle")
+    if args.no_profile:
+        return
+    profiler = cProfile.Profile()
+    profiler.enable()
+    p_wall, _, p_cycles, _, _ = one_run(scenario, tmp)
+    profiler.disable()
+    stats = pstats.Stats(profiler, stream=io.StringIO())
+    parts = breakdown(stats)
+    total = sum(parts.values()) or 1.0
+    print(f"  under cProfile {p_wall:.3f} s; own time by component (per cycle, share):")
+    for name, seconds in sorted(parts.items(), key=lambda kv: -kv[1]):
+        print(f"    {name:16s} {seconds / max(p_cycles, 1) * 1e6:8.0f} us  {seconds / total:6.1%}")
+    if args.top:
+        out = io.StringIO()
+        pstats.Stats(profiler, stream=out).sort_stats("tottime").print_stats(args.top)
+        print(out.getvalue())
 
 
 if __name__ == "__main__":
