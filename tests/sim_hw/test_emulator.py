@@ -211,3 +211,15 @@ def test_the_lockstep_clock_only_moves_forward() -> None:
         clock.advance_to(1.0)
     with pytest.raises(ClockError, match="finite"):
         clock.advance_to(float("nan"))
+
+
+def test_the_world_is_where_the_clock_is_whenever_it_is_looked_at() -> None:
+    with running_emulator() as (emulator, name):
+        drive(emulator, name, (0.2, 0.2), 2.0)  # the ramp to 0.2 m/s is over after 0.8 s
+        assert emulator.cb405.wheel_output() == (0.2, 0.2)
+        x0 = emulator.true_pose()[0]
+        t0 = emulator.now()
+        for k in range(1, 11):  # instants where nothing is due (the watchdog trips 1.5 s after the last command)
+            emulator.advance_to(t0 + 0.01 * k)
+            assert emulator.true_pose()[0] == pytest.approx(x0 + 0.2 * 0.01 * k, abs=1e-9)
+        assert emulator.world.encoder_counts()[0] == emulator.world.encoder_counts()[1] > 0

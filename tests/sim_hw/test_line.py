@@ -288,3 +288,39 @@ def test_the_master_receive_buffer_is_bounded() -> None:
     assert line.in_waiting == RX_LIMIT_BYTES
     assert line.stats.overruns > 0
     assert math.isinf(line.next_event_time())
+
+
+def test_bytes_delivered_in_one_advance_or_byte_by_byte_are_the_same_line() -> None:
+    lines = []
+    for _ in range(2):
+        slave = CountingSlave()
+        log: list[tuple[float, str, str, bytes]] = []
+        line = Line(slave, LineSettings(), wire_log=log)
+        line.master_write(encode(READ), 0.0)
+        line.master_write(encode(READ), 0.001)  # queued behind the first: one burst, two frames
+        lines.append((line, slave, log))
+    (coarse, coarse_slave, _), (fine, fine_slave, fine_log) = lines
+    coarse.advance(1.0)
+    char_s = fine.settings.char_time_s
+    t = 0.0
+    while t < 0.1:  # a quarter character at a time
+        t += char_s / 4
+        fine.advance(t)
+        # the master has exactly the reply bytes whose arrival time has passed
+        arrived = sum(
+            sum(1 for i in range(len(data)) if start + (i + 1) * char_s <= t)
+            for start, _, direction, data in fine_log if direction == "reply"
+        )
+        assert fine.in_waiting == arrived
+    assert len(coarse_slave.heard) == 2
+    assert coarse_slave.heard == fine_slave.heard
+    assert coarse.master_read(1000) == fine.master_read(1000)
+    assert coarse.stats == fine.stats
+
+
+def test_characters_slower_than_the_silence_are_heard_as_fragments() -> None:
+    line, slave = make_line(baudrate=1200)  # 9.2 ms a character
+    line.master_write(encode(READ), 0.0)
+    line.configure(baudrate=38400)  # the silence is now 1.75 ms: every gap between the slow bytes ends a frame
+    run_until_idle(line)
+    assert slave.heard == [] and line.stats.replies_sent == 0
