@@ -48,12 +48,9 @@ from wheelchaird.config import load_config  # noqa: E402
 from wheelchaird.control import RequestError, parse_request  # noqa: E402
 from wheelchaird.errors import ConfigError  # noqa: E402
 
-# Leaks the CI fuzz tests already pin as strict xfails (tests/fuzz): reported, not a new failure.
-KNOWN = {
-    ("config", "UnicodeDecodeError"), ("config", "TypeError"), ("config", "OSError"), ("config", "RecursionError"),
-    ("daemon map", "UnicodeDecodeError"), ("sim map", "UnicodeDecodeError"), ("scenario", "UnicodeDecodeError"),
-    ("control line", "UnicodeEncodeError"),
-}
+# Leaks already pinned by strict xfails in tests/fuzz, as (target, exception type): reported, not new.
+# (The six found so far are fixed: tests/fuzz keeps them as regression tests.)
+KNOWN: set[tuple[str, str]] = set()
 
 FRAME_SEEDS = [
     bytes.fromhex("01 04 00 00 00 0E 71 CE"),

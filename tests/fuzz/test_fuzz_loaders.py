@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 from sim_hw import mapfile as sim_mapfile
 from sim_hw import scenario as sim_scenario
 from tests.fuzz.budget import fuzz_settings
-from tests.fuzz.mutate import mutated_text
+from tests.fuzz.mutate import mutated_bytes, mutated_text
 from tests.fuzz.tomlgen import dumps, mutated_documents
 from wheelchaird import chairconfig, mapfile
 from wheelchaird.config import DaemonConfig, config_from_dict, load_config
@@ -58,16 +58,6 @@ def test_mutated_config_text_raises_only_config_error(config_copy: Path, text: s
         assert config.boards.cb405.watchdog_ms >= 1.5 * config.cycle.period_s * 1000.0
 
 
-def _non_string_path(doc: dict) -> bool:  # type: ignore[type-arg]
-    """The known bug pinned by test_config_with_non_string_map_raises_config_error: a path field
-    (map, chair, fuzzy.avoid, fuzzy.seek) holding a bool, number, list or table."""
-    fuzzy = doc.get("fuzzy")
-    values = [doc.get("map"), doc.get("chair")]
-    if isinstance(fuzzy, dict):
-        values += [fuzzy.get("avoid"), fuzzy.get("seek")]
-    return any(v is not None and not isinstance(v, str) for v in values)
-
-
 @FUZZ
 @given(doc=mutated_documents(CONFIG_DOC))
 def test_mutated_config_values_raise_only_config_error(config_copy: Path, doc: dict) -> None:  # type: ignore[type-arg]
@@ -77,10 +67,27 @@ def test_mutated_config_values_raise_only_config_error(config_copy: Path, doc: d
             load()
         except ConfigError as err:
             assert str(path) in str(err)
-        except TypeError:
-            # Only the one known, separately pinned bug may show here; anything else fails.
-            if not _non_string_path(doc):
-                raise
+
+
+@FUZZ
+@given(data=mutated_bytes(CONFIG_TEXT.encode(), max_edits=6))
+def test_mutated_config_bytes_raise_only_config_error(config_copy: Path, data: bytes) -> None:
+    path = _write(config_copy / "fuzzed.toml", data)
+    try:
+        load_config(path)
+    except ConfigError as err:
+        assert str(path) in str(err)
+
+
+@FUZZ
+@given(source=st.sampled_from(SCENARIOS), data=st.data())
+def test_mutated_scenario_bytes_raise_only_scenario_error(config_copy: Path, source: Path, data: st.DataObject) -> None:
+    raw = data.draw(mutated_bytes(source.read_bytes(), max_edits=6))
+    path = _write(config_copy / "scenarios" / "fuzzed.toml", raw)
+    try:
+        sim_scenario.load_scenario(path, SIM_CHAIR)
+    except sim_scenario.ScenarioError as err:
+        assert err.path == str(path)
 
 
 def test_config_with_non_string_map_raises_config_error(config_copy: Path) -> None:

@@ -14,6 +14,7 @@ no resume by itself; no collision; memory (RSS) sampled throughout.
 from __future__ import annotations
 
 import gc
+from collections import deque
 import math
 import os
 import random
@@ -154,7 +155,11 @@ def _allowance(kind: str, max_failures: int) -> tuple[bool, int]:
         return False, max_failures - 1
     if kind in ("board_reset", "sensor_stuck"):
         return False, 0
-    return True, 0  # joystick, estop, sensor_dead
+    if kind == "sensor_dead":
+        # the PIC marks a channel 0xFFFF at its next ranging of it, up to a sweep (0.26 s) later:
+        # a sensor dying just before a poll is seen by the next one
+        return True, 1
+    return True, 0  # joystick, estop
 
 
 def soak(hours: float, seed: int = 1, progress: Callable[[str], None] | None = None) -> SoakReport:
@@ -180,6 +185,8 @@ def soak(hours: float, seed: int = 1, progress: Callable[[str], None] | None = N
             spec = _random_fault(rng, t, sensors)
             specs.append(spec)
             must, allowance = _allowance(spec["kind"], max_failures)
+            if spec["kind"] in ("board_silent", "unplug") and float(spec["duration"]) < (max_failures + 1) * period:
+                must = False  # may span fewer than N polls: one degraded (zero) cycle is the answer then
             end = t + float(spec.get("duration", 0.0))
             faults.append(Fault(spec["kind"], t, end, spec, must, allowance))
             t = end + rng.uniform(*FAULT_GAP_S)
@@ -209,6 +216,7 @@ def soak(hours: float, seed: int = 1, progress: Callable[[str], None] | None = N
         best = (math.inf, 0.0)  # (closest distance to the goal so far, when)
         previous_mode = "idle"
         previous_xy: tuple[float, float] | None = None
+        recent: deque[str] = deque(maxlen=12)  # the last cycles, told when something goes wrong
         k = 0
         try:
             while k < total_cycles:
@@ -220,6 +228,11 @@ def soak(hours: float, seed: int = 1, progress: Callable[[str], None] | None = N
                 cycle_ms[min(int((time.perf_counter() - c0) * 10_000.0), len(cycle_ms) - 1)] += 1
                 k += 1
                 now = emulator.now()
+                recent.append(
+                    f"t {step.t:.1f} {step.mode} ({step.reason}) cmd {step.cmd} wheels {step.wheel_m_s} "
+                    f"truth ({step.truth[0]:.2f}, {step.truth[1]:.2f}, {step.truth[2]:.2f}) "
+                    f"governor {daemon.last_record.governor if daemon.last_record else None} goal {goal}"
+                )
                 if previous_xy is not None:
                     report.travelled_m += math.dist(previous_xy, step.truth[:2])
                 previous_xy = step.truth[:2]
@@ -234,6 +247,10 @@ def soak(hours: float, seed: int = 1, progress: Callable[[str], None] | None = N
                         active = f
                     else:  # overlapping with a hold still open: judged with it
                         f.problems.append("overlapped a hold")
+                # while a board is silent, unplugged or noisy, a cycle that lacks its data commands zero
+                if active is not None and active.kind in ("board_silent", "unplug") and active.at <= step.t <= active.end \
+                        and not step.health.get(active.spec["board"], "ok") == "ok" and step.cmd is not None and any(step.cmd):
+                    report.problems.append(f"t = {step.t:.1f}: commanded {step.cmd} with the {active.spec['board']} link {step.health}")
                 # every applied setpoint pair was sent
                 for a in step.applied:
                     report.commands_applied += 1
@@ -242,7 +259,10 @@ def soak(hours: float, seed: int = 1, progress: Callable[[str], None] | None = N
                         report.problems.append(f"t = {a[0]:.2f}: applied {a[1:]} never sent")
                 if emulator.collided:
                     report.collisions += 1
-                    report.problems.append(f"collision at t = {emulator.collision_at_s}")
+                    report.problems.append(f"collision at t = {emulator.collision_at_s} with "
+                                           f"{emulator.world.collided}; the last cycles:")
+                    report.problems += [f"    {line}" for line in recent]
+                    report.problems.append(f"    faults near: {[f.spec for f in faults if abs(f.at - now) < 60.0]}")
                     break
                 # detection and the hold
                 if step.mode in HELD:

@@ -54,7 +54,7 @@ DETECTION = {
     "board_reset": (None, 0),  # the CB405's must be (it leaves AUTO); a PIC reset may go unnoticed
     "line_noise": (None, MAX_FAILURES - 1),  # retries may absorb it
     "sensor_stuck": (None, 0),  # a repeated plausible range cannot be told from a real one
-    "sensor_dead": (True, 0),
+    "sensor_dead": (True, 1),  # the PIC marks the channel at its next ranging of it, up to a sweep later
 }
 
 # scenario stem -> the reason of a strict xfail (a bug of the daemon or the emulator, reported; the
