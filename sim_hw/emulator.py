@@ -388,6 +388,7 @@ class Emulator:
         line = self.line(board)
         now = self.sync()
         deadline = math.inf if timeout_s is None else now + max(0.0, timeout_s)
+        stalls = 0  # rounds in a row that did not move time
         while line.in_waiting < size:
             if line.unplugged(now):
                 raise serial.SerialException(f"sim://{board}: unplugged")
@@ -398,7 +399,16 @@ class Emulator:
                 target = self.next_event_time()
             target = min(target, deadline)
             if target <= now:
-                break
+                if now >= deadline:
+                    break  # the timeout has passed
+                # Something is due at this very instant (a scenario event at t = 0, a board timer):
+                # run it, then look again; what it does may put bytes on the way.
+                stalls += 1
+                if stalls > _MAX_EVENTS_AT_ONE_INSTANT:
+                    raise EmulatorError(f"emulator: a read of sim://{board} cannot move time past t = {now!r} s")
+                target = now
+            else:
+                stalls = 0
             self.advance_to(target)
             now = self.clock.now()
         if line.unplugged(now):

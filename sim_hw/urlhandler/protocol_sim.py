@@ -146,6 +146,8 @@ class Serial(SerialBase):
             line = e.line(self._board)
             t = e.sync()
             while line.out_waiting(t):
+                if line.master_tx_free_s <= t:  # never spin at one instant: the line says it is done
+                    raise SerialException(f"sim://{self._board}: flush cannot move time past t = {t!r} s")
                 e.advance_to(line.master_tx_free_s)
                 t = e.now()
 

@@ -78,11 +78,6 @@ def test_one_percent_noise_with_the_shipped_retries() -> None:
         assert s.steps[-1].mode == "arrived"
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason="BUG sim_hw/emulator.py Emulator.port_read: with a scenario event due at the current "
-                   "instant (any event at at = 0.0, before the first advance) next_event_time() == now, so the "
-                   "read breaks out at 'target <= now' without advancing time or running the event; the "
-                   "daemon's link (wheelchaird/link.py _collect) then spins forever at t = 0 in the start checks")
 def test_an_event_at_time_zero_does_not_stall_the_lockstep_port(tmp_path: Path) -> None:
     text = NOISE.read_text().replace("at = 0.01", "at = 0.0").replace('"../../../maps/', f'"{ROOT}/config/maps/')
     scenario = tmp_path / "noise-at-zero.toml"
