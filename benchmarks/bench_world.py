@@ -74,8 +74,10 @@ def main() -> None:
     print(f"exact footprint clearance: {percentiles(clearance)}")
     print(f"control period (1 s)     : {percentiles(period)}")
     print(f"  same, CPU time (thread): {percentiles(cpu)}  (less disturbed by a busy machine)")
-    per_s = statistics.median(physics) + 15 * statistics.median(ranging)
-    print(f"with the PIC's real rate (15 rangings/s): {per_s * 1e6:.0f} µs per simulated second")
+    # The PIC fires ~15 rangings a second, but a ranging's cone query runs only when RANGE_i is read
+    # (sim_hw.sonar.Ranging): at the daemon's 1 s period that is the 4 latest, once a second.
+    per_s = statistics.median(physics) + 4 * statistics.median(ranging)
+    print(f"with the 4 rangings a 1 s cycle reads (of ~15 fired): {per_s * 1e6:.0f} µs per simulated second")
     print(f"collision latched: {world.collided}")
 
 
