@@ -262,10 +262,15 @@ class Emulator:
         now = clock.now()
         if t < now:
             return
-        cb405, pic, lines = self._cb405, self._pic, self._line_list
+        cb405, pic, lines, schedule = self._cb405, self._pic, self._line_list, self.schedule
+        line_a, line_b = lines
         repeats = 0
         while True:
-            t_event = self.next_event_time()
+            t_other = min(
+                line_a.next_board_event_time(), line_b.next_board_event_time(), cb405.next_event_time(), schedule.next_time()
+            )
+            t_pic = pic.next_event_time()
+            t_event = t_pic if t_pic < t_other else t_other
             t_next = t_event if t_event < t else t
             if t_next < now:
                 t_next = now
@@ -280,10 +285,19 @@ class Emulator:
                     line.advance(t_next)
                 return
             self._move_world_to(t_next)
+            if t_pic < t_other and t_next < t:
+                # Only a ranging ends here: the CB405 is already at t_next (the world's last step took it
+                # there), no event is due, and the lines' bytes can wait for the next advance (their
+                # arrival times are fixed; no frame ends before it).
+                pic.advance(t_next)
+                clock.advance_to(t_next)
+                self._speeds_may_change = True
+                now = t_next
+                continue
             cb405.advance(t_next)
             pic.advance(t_next)
             clock.advance_to(t_next)
-            if self.schedule.run_due(t_next):
+            if schedule.run_due(t_next):
                 # an event changed the plant (joystick, estop, sensors): the boards see it at once
                 cb405.advance(t_next)
                 pic.advance(t_next)
