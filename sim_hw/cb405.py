@@ -224,8 +224,12 @@ class Cb405Firmware(RegisterBoard):
         if self._estop or self._fault:
             self._out_mm_s = [0.0, 0.0]
             return
+        targets = self._target_now()
+        out = self._out_mm_s
+        if out[0] == targets[0] and out[1] == targets[1]:
+            return  # at the targets: nothing ramps
         step = self._holding["ACCEL_LIMIT"] * dt
-        for i, target in enumerate(self._target_now()):
+        for i, target in enumerate(targets):
             diff = target - self._out_mm_s[i]
             if abs(diff) <= step + _SNAP_MM_S:
                 self._out_mm_s[i] = target
