@@ -498,3 +498,22 @@ class Cb405Machine(RuleBasedStateMachine):
 
 TestCb405Machine = Cb405Machine.TestCase
 TestCb405Machine.settings = settings(max_examples=100, stateful_step_count=30, deadline=None)
+
+
+def test_ramping_says_whether_the_outputs_are_still_moving(bench: Bench) -> None:
+    bench.mode(Mode.AUTO, 0.0)
+    assert not bench.board.ramping()
+    bench.command(0.2, 0.1, 1, 0.0)
+    assert bench.wheels_at(0.4) == pytest.approx((0.1, 0.1)) and bench.board.ramping()
+    assert bench.wheels_at(0.8) == pytest.approx((0.2, 0.1)) and not bench.board.ramping()
+    bench.plant.estop = True  # the motors are cut at once: nothing ramps
+    assert bench.wheels_at(0.9) == (0.0, 0.0) and not bench.board.ramping()
+
+
+def test_the_plant_is_obeyed_again_after_a_write_changes_what_it_forces(bench: Bench) -> None:
+    bench.plant.joy = (0.0, 0.09)  # inside the reset deadband (100 per mille): not deflected
+    bench.board.advance(0.1)
+    assert bench.board.mode == Mode.STOP
+    bench.transact(write_holding_request(1, CB405_HOLDING, "JOY_DEADBAND", 50), 0.2)
+    bench.board.advance(0.3)  # the same joystick is now deflected: MANUAL takes over
+    assert bench.board.mode == Mode.MANUAL
