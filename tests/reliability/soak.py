@@ -231,6 +231,8 @@ def soak(hours: float, seed: int = 1, progress: Callable[[str], None] | None = N
                 recent.append(
                     f"t {step.t:.1f} {step.mode} ({step.reason}) cmd {step.cmd} wheels {step.wheel_m_s} "
                     f"truth ({step.truth[0]:.2f}, {step.truth[1]:.2f}, {step.truth[2]:.2f}) "
+                    f"pose {[round(v, 2) for v in (daemon.last_record.pose or [])] if daemon.last_record else None} "
+                    f"ranges {daemon.last_record.ranges if daemon.last_record else None} "
                     f"governor {daemon.last_record.governor if daemon.last_record else None} goal {goal}"
                 )
                 if previous_xy is not None:
