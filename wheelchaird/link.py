@@ -2,8 +2,12 @@
 
 A `BoardLink` opens its port by URL (`/dev/ttyUSB0`, `sim://cb405`, a pty
 path) and does one transaction at a time: write the request, collect the reply
-with the protocol's streaming decoder, check it answers this request. A reply
-that does not come in `timeout_s` is retried up to `retries` times. The two
+with the protocol's streaming decoder, check it answers this request. A
+transaction may take (retries + 1) x timeout_s: a try the board does not answer
+costs timeout_s, a reply that came back whole but garbled (it failed its CRC)
+is retried at once, so noise gets more tries in the same time (see
+`transact_all`). A lock-step clock that does not advance raises instead of
+hanging. The two
 boards are polled concurrently without threads by `transact_all`: all
 requests are written first, then each reply is collected, so the two lines
 run in parallel in wire time. Errors form a small tree under `LinkError`; a
@@ -12,6 +16,7 @@ lost port (`LinkLost`) stays lost until `reopen()` succeeds.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import StrEnum
@@ -33,6 +38,12 @@ from wheelchaird.clock import Clock
 
 # Shortest frame a board can send: an exception response (address, function, code, CRC).
 _MIN_REPLY_BYTES = 5
+# Tries of one transaction at most, per retry allowed (garbled replies are retried at once, so a
+# transaction's time budget may hold several tries per timeout; this bounds them anyway).
+_TRIES_PER_RETRY = 4
+# Empty reads in a row at one instant of the clock before a try gives up: a lock-step clock that
+# does not move would otherwise spin here for ever (a real port's read blocks for its timeout).
+_MAX_READS_AT_ONE_INSTANT = 1000
 
 
 class LinkError(Exception):
@@ -131,6 +142,10 @@ class BoardLink:
         self.name = name
         self.lost_after = int(lost_after)
         self.counters = LinkCounters()
+        # 8 data bits, the parity bit if any, one start and one stop bit
+        self.char_s = (10 + (parity != "N")) / float(baudrate)
+        # Modbus inter-frame silence t3.5 (1.75 ms fixed above 19200 baud)
+        self.silence_s = 3.5 * self.char_s if baudrate <= 19200 else 1.75e-3
         self._port: Any = None
         self._last_retried = False
         if open_now:
@@ -199,6 +214,20 @@ class BoardLink:
         return {"name": self.name, "url": self.url, "health": str(self.health), **vars(self.counters)}
 
     # ----- transactions
+    @property
+    def budget_s(self) -> float:
+        """The longest one transaction may take, every try included: (retries + 1) x timeout_s."""
+        return (self.retries + 1) * self.timeout_s
+
+    @property
+    def max_tries(self) -> int:
+        """Tries of one transaction at most: 1 with retries = 0, else 1 + 4 x retries."""
+        return 1 + _TRIES_PER_RETRY * self.retries
+
+    def exchange_s(self, request: object) -> float:
+        """Wire time of `request` and its normal reply, end to end (without the board's turnaround)."""
+        return (len(encode(request)) + expected_reply_bytes(request)) * self.char_s
+
     def transact(self, request: object) -> Any:
         """One request, its reply (retrying timeouts and garbled replies); raises a LinkError."""
         result = transact_all([(self, request)])[0]
@@ -206,8 +235,8 @@ class BoardLink:
             raise result
         return result
 
-    def _begin(self, request: object, number: int) -> _Attempt:
-        """Write one attempt of `request` (stale input dropped first)."""
+    def _begin(self, request: object, number: int, budget_end_s: float = math.inf) -> _Attempt:
+        """Write one attempt of `request` (stale input dropped first); its deadline is at most `budget_end_s`."""
         if self._port is None:
             raise LinkLost(self.name, f"port {self.url} is not open (reopen() it)")
         raw = encode(request)
@@ -219,17 +248,18 @@ class BoardLink:
         self.counters.requests += 1
         if number > 0:
             self.counters.retries += 1
-        return _Attempt(request, raw, self.clock.now() + self.timeout_s, number)
+        return _Attempt(request, raw, min(self.clock.now() + self.timeout_s, budget_end_s), number)
 
     def _collect(self, attempt: _Attempt) -> Any:
-        """Read until the reply to `attempt` is decoded, or its deadline passes."""
+        """Read until the reply to `attempt` is decoded, it came whole but garbled, or its deadline passes."""
         port = self._port
         if port is None:
             raise LinkLost(self.name, f"port {self.url} is not open (reopen() it)")
         decoder = ResponseDecoder()
         expected = expected_reply_bytes(attempt.request)
-        received = 0
+        received = 0  # bytes since the request that may still be its reply
         crc_before = decoder.crc_errors
+        idle_reads = 0
         try:
             while True:
                 raw = decoder.next_frame_bytes()
@@ -238,19 +268,31 @@ class BoardLink:
                         frame = decode_response(raw, expect=attempt.request)
                     except ProtocolError:  # a stale reply, another board's, a nonsense exception code
                         self.counters.mismatches += 1
+                        received = max(0, received - len(raw))
                         continue
                     self.counters.replies += 1
                     return frame
-                if decoder.crc_errors != crc_before:
-                    self.counters.crc_errors += decoder.crc_errors - crc_before
-                    raise LinkCorrupt(self.name, "reply failed its CRC")
-                remaining_s = attempt.deadline_s - self.clock.now()
-                if remaining_s <= 0.0:
+                now = self.clock.now()
+                remaining_s = attempt.deadline_s - now
+                # As many bytes as the reply has came and none of them framed: noise hit it. Once the
+                # line falls silent (t3.5) the reply is over: retry at once, not after the timeout.
+                whole = received >= expected
+                if whole or remaining_s <= 0.0:
                     waiting = port.in_waiting
                     if waiting:
                         received += waiting
                         decoder.receive_data(port.read(waiting))
                         continue
+                    if whole and remaining_s > 0.0:
+                        port.timeout = min(self.silence_s, remaining_s)
+                        data = port.read(1)
+                        if data:
+                            received += len(data)
+                            decoder.receive_data(data)
+                            continue
+                    if whole or decoder.crc_errors != crc_before:
+                        self.counters.crc_errors += max(1, decoder.crc_errors - crc_before)
+                        raise LinkCorrupt(self.name, "reply failed its CRC")
                     self.counters.timeouts += 1
                     raise LinkTimeout(self.name, f"no reply within {self.timeout_s * 1000:.0f} ms")
                 target = _MIN_REPLY_BYTES if received < _MIN_REPLY_BYTES else expected
@@ -258,8 +300,16 @@ class BoardLink:
                 port.timeout = remaining_s
                 data = port.read(want)
                 if data:
+                    idle_reads = 0
                     received += len(data)
                     decoder.receive_data(data)
+                elif self.clock.now() == now:
+                    idle_reads += 1
+                    if idle_reads >= _MAX_READS_AT_ONE_INSTANT:
+                        self.counters.timeouts += 1
+                        raise LinkTimeout(
+                            self.name, f"{idle_reads} empty reads while the clock stood at t = {now!r} s: time does not advance"
+                        )
         except LinkError:
             raise  # LinkTimeout is an OSError too (TimeoutError): not a lost port
         except (serial.SerialException, OSError) as exc:
@@ -271,8 +321,11 @@ def transact_all(pairs: Sequence[tuple[BoardLink, object]]) -> list[Any]:
 
     Lines run in parallel: a poll of both boards takes about the longer of the
     two transactions, not their sum. A failed attempt is retried for that link
-    alone (in a second round, again written together), up to its `retries`.
-    A Modbus exception is a result (a BoardException), not retried.
+    alone (in a next round, again written together) while its transaction's
+    time budget, (retries + 1) x timeout_s from now, can still carry one more
+    whole exchange, and at most `max_tries` times: a board that does not answer
+    gets retries + 1 tries, a garbled reply (retried at once) leaves time for
+    more. A Modbus exception is a result (a BoardException), not retried.
     """
     links = [link for link, _ in pairs]
     if len(set(map(id, links))) != len(links):
@@ -280,30 +333,29 @@ def transact_all(pairs: Sequence[tuple[BoardLink, object]]) -> list[Any]:
     results: list[Any] = [None] * len(pairs)
     pending = list(range(len(pairs)))
     tries = [0] * len(pairs)
-    number = 0
+    budget_end_s = [link.clock.now() + link.budget_s for link in links]
     while pending:
         started: list[tuple[int, _Attempt]] = []
         for i in pending:
             link, request = pairs[i]
-            tries[i] = number + 1
             try:
-                started.append((i, link._begin(request, number)))
+                started.append((i, link._begin(request, tries[i], budget_end_s[i])))
             except LinkError as exc:
                 results[i] = exc
+            tries[i] += 1
         retry: list[int] = []
         for i, attempt in started:
-            link = pairs[i][0]
+            link, request = pairs[i]
             try:
                 results[i] = link._collect(attempt)
             except (LinkTimeout, LinkCorrupt) as exc:
-                if number < link.retries:
+                results[i] = exc
+                left_s = budget_end_s[i] - link.clock.now()
+                if tries[i] < link.max_tries and left_s >= link.exchange_s(request):
                     retry.append(i)
-                else:
-                    results[i] = exc
             except LinkError as exc:
                 results[i] = exc
         pending = retry
-        number += 1
     for i, (link, _) in enumerate(pairs):
         result = results[i]
         if isinstance(result, ExceptionResponse):

@@ -6,20 +6,17 @@ daemon wrote to its port, recorded at the master's end of the line before the no
 must report itself degraded while it retries.
 
 A PIC read is 77 bytes on the wire (8 out, 69 back): at 1 % a try fails about half the time, so the
-run uses the config's largest retry count (5). With the shipped retries = 1 the daemon cannot even
-start under this noise: pinned below as a strict xfail (a finding about the shipped default).
+run uses the config's largest retry count (5). The shipped defaults carry it too (they once could
+not: retries = 1 failed the start checks; see config/wheelchaird.toml for the budget).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import pytest
-
 from sim_hw.emulator import Emulator
 from tests.reliability.harness import FAULT_SCENARIOS, HELD, Supervised, daemon_config
 from wheelchaird.config import DaemonConfig
-from wheelchaird.daemon import StartError
 
 ROOT = Path(__file__).resolve().parents[2]
 NOISE = FAULT_SCENARIOS / "line-noise" / "both-lines-1pct.toml"
@@ -67,11 +64,6 @@ def test_one_percent_noise_on_both_lines_never_applies_a_wrong_command_and_the_c
         assert len(s.telemetry().cycles) == len(s.steps)
 
 
-@pytest.mark.xfail(strict=True, raises=(StartError, AssertionError),
-                   reason="FINDING config/wheelchaird.toml: the shipped retries = 1 cannot carry 1 % byte noise; "
-                   "a 77-byte PIC read fails ~54 % of tries, so two tries fail 29 % of the time: the start checks "
-                   "fail (StartError 'pic: reply failed its CRC') and, started, the PIC faults about every "
-                   "12 cycles (2 failed transactions in a row)")
 def test_one_percent_noise_with_the_shipped_retries() -> None:
     with Supervised(NOISE) as s:
         _drive(s)

@@ -6,7 +6,7 @@ import pytest
 
 from firmware_protocol.frames import ReadResponse, WriteSingleRequest
 from firmware_protocol.registers import read_cb405_inputs_request, read_pic_inputs_request
-from sim_hw.line import Corrupt, Delay, Drop, Silence, Unplug
+from sim_hw.line import ByteFilter, Corrupt, Delay, Drop, Silence, Unplug
 from tests.sim_hw.emulated import running_emulator, url
 from wheelchaird.clock import Clock, MonotonicClock
 from wheelchaird.link import (
@@ -103,10 +103,56 @@ def test_garbled_replies_count_crc_errors() -> None:
                 lambda direction, data, t: data[:-1] + bytes([data[-1] ^ 0x01]) if direction == "reply" else data
             )
         )
+        t0 = emulator.now()
         with pytest.raises(LinkCorrupt):
             link.transact(READ_CB405)
-        assert link.counters.crc_errors == 2
-        assert link.counters.replies == 0
+        c = link.counters
+        assert c.replies == 0 and c.timeouts == 0
+        assert c.crc_errors == c.requests  # every try's reply failed its CRC
+        # a garbled reply is whole: retried at once, so the budget of two timeouts holds more than two tries
+        assert c.requests > 2 and c.retries == c.requests - 1
+        assert emulator.now() - t0 <= link.budget_s
+
+
+def test_a_garbled_reply_is_retried_at_once_not_after_the_timeout() -> None:
+    with running_emulator() as (emulator, name):
+        link = make_link(emulator, name, retries=1)
+        hit = []
+
+        def first_reply_garbled(direction: str, data: bytes, t: float) -> bytes:
+            if direction != "reply" or hit:
+                return data
+            hit.append(t)
+            return bytes([data[0] ^ 0xFF]) + data[1:]  # the address: the decoder cannot even frame it
+
+        emulator.line("cb405").add_fault(ByteFilter(first_reply_garbled))
+        reply = link.transact(READ_CB405)
+        assert len(reply.values) == 14
+        c = link.counters
+        assert (c.requests, c.replies, c.crc_errors, c.timeouts) == (2, 1, 1, 0)
+        # two whole exchanges and the t3.5 silence after the garbled one: no 0.1 s timeout waited
+        exchange_s = 8 * CHAR_S + 0.005 + 33 * CHAR_S
+        assert emulator.now() == pytest.approx(2 * exchange_s + link.silence_s)
+        assert link.health is LinkHealth.DEGRADED
+
+
+class _StoppedClock:
+    """A clock whose time never moves (a broken lock-step wiring)."""
+
+    def now(self) -> float:
+        return 0.0
+
+    def sleep_until(self, t: float) -> None:
+        pass
+
+
+def test_a_clock_that_does_not_advance_raises_instead_of_spinning() -> None:
+    with running_emulator() as (emulator, name):
+        link = BoardLink(url("cb405", name), clock=_StoppedClock(), timeout_s=0.1, retries=0, name="cb405")
+        emulator.line("cb405").add_fault(Silence())
+        with pytest.raises(LinkTimeout, match="time does not advance"):
+            link.transact(READ_CB405)
+        assert link.counters.requests == 1
 
 
 def test_line_noise_is_survived_by_retries_and_is_the_same_every_run() -> None:
