@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 import socket
+import time
 import stat
 import threading
 from collections.abc import Iterator
@@ -285,12 +286,20 @@ def test_the_number_of_clients_is_bounded(server: ControlServer, sock_path: str)
     extra.close()
     clients.pop().close()
     # a place is free again (the server notices the close before the next accept)
-    for _ in range(100):
+    # under load the server thread may take a while; a refused try may also see the
+    # connection closed under it, so retry for up to 10 s
+    deadline = time.monotonic() + 10.0
+    while True:
         again = Client(sock_path)
-        reply = again.ask({"cmd": "status"})
-        again.close()
-        if reply is not None and reply.get("ok"):
+        try:
+            reply = again.ask({"cmd": "status"})
+        except OSError:
+            reply = None
+        finally:
+            again.close()
+        if (reply is not None and reply.get("ok")) or time.monotonic() > deadline:
             break
+        time.sleep(0.01)
     assert reply is not None and reply["ok"] is True
     for c in clients:
         c.close()
