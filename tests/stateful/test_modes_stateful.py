@@ -40,7 +40,8 @@ class ModeChart(RuleBasedStateMachine):
         self.watchdog_tripped = False
         self.sweep_seq = 1
         self.sweep_running = True
-        self.stalled_cycles = 0  # cycles in a row the sweep did not advance (a fault from 2 on)
+        self.stalled_cycles = 0  # reads in a row SWEEP_SEQ did not advance (a fault from 2 on)
+        self.seen_sweep_seq: int | None = None  # the last SWEEP_SEQ the monitor read
         self.sensor_age_ms = [100] * SENSORS
         self.sensor_dead = [False] * SENSORS
         self.tick_ms = 0
@@ -179,8 +180,10 @@ class ModeChart(RuleBasedStateMachine):
         self.tick_ms += 1000
         if self.sweep_running:
             self.sweep_seq += 1
-        if self.pic_alive:  # the monitor counts a stall only on a read it got
-            self.stalled_cycles = 0 if self.sweep_running else self.stalled_cycles + 1
+        if self.pic_alive:  # the monitor compares SWEEP_SEQ with the last one it read, on reads it got
+            same = self.seen_sweep_seq is not None and self.sweep_seq == self.seen_sweep_seq
+            self.stalled_cycles = self.stalled_cycles + 1 if same else 0
+            self.seen_sweep_seq = self.sweep_seq
         before = self.machine.mode
         cb_in, pic_in = self._cb405(), self._pic()
         self.monitor.link_result("cb405", cb_in is not None)
