@@ -67,7 +67,10 @@ def test_one_percent_noise_on_both_lines_never_applies_a_wrong_command_and_the_c
 def test_one_percent_noise_with_the_shipped_retries() -> None:
     with Supervised(NOISE) as s:
         _drive(s)
-        assert s.steps[-1].mode == "arrived"
+        assert not s.emulator.collided
+        assert s.steps[-1].mode == "arrived", f"ended {s.steps[-1].mode} ({s.steps[-1].reason})"
+        sent = s.sent_set()
+        assert all((a[1], a[2], a[3]) in sent for step in s.steps for a in step.applied)
 
 
 def test_an_event_at_time_zero_does_not_stall_the_lockstep_port(tmp_path: Path) -> None:
