@@ -27,6 +27,7 @@ from wheelchaird.chairconfig import format_validation_error, read_toml
 from wheelchaird.control import ControlSettings
 from wheelchaird.ekf import EkfParams
 from wheelchaird.errors import ConfigError
+from wheelchaird.route import RouteSettings
 from wheelchaird.telemetry import TelemetrySettings
 
 __all__ = ["DaemonConfig", "load_config", "config_from_dict", "DEFAULT_CONFIG"]
@@ -152,6 +153,7 @@ class DaemonConfig(_Model):
     fuzzy: FuzzySettings = FuzzySettings()
     ekf: EkfParams = EkfParams()  # the navigation core's own model of the [ekf] table
     governor: GovernorConfig = GovernorConfig()
+    route: RouteSettings = RouteSettings()  # intermediate target points (wheelchaird/route.py)
     faults: FaultsSettings = FaultsSettings()
     start: StartSettings = StartSettings()
     source: Path | None = Field(default=None, exclude=True)

@@ -10,10 +10,17 @@ Default to stop: every state but seek and avoid commands zero; any exception
 inside a cycle sends a zero command (if the CB405 still answers) and faults;
 a board that stops answering gets the zero command from the board's own
 watchdog (it is in AUTO only while driving, WATCHDOG_MS <= 1.5 periods).
+
+Beyond the paper's reactive loop (docs/navigation.md section 11, docs/safety.md):
+with `[route] enabled` the seeker steers along a route on the map round the
+remembered echoes (wheelchaird/route.py); with `[route] escape` a chair whose
+every command the governor refused for ESCAPE_AFTER cycles tries a slow turn or
+reversal, each checked by the same governor.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import queue
 import threading
@@ -45,6 +52,7 @@ from wheelchaird.link import BoardLink, LinkError, transact_all
 from wheelchaird.mapfile import MapModel, load_map
 from wheelchaird.modes import DRIVING, FaultMonitor, FaultSettings, ModeMachine, Observation
 from wheelchaird.odometry import Odometry
+from wheelchaird.route import RouteFollower, RoutePlanner
 from wheelchaird.switch import HysteresisSwitch
 
 log = structlog.get_logger(module="wheelchaird.daemon")
@@ -61,6 +69,10 @@ MAP_EXPLAINS_M = 0.10
 MAP_EXPLAINS_SD_M = 0.15
 # Spacing of the map's wall points the governor checks (m): below the lateral margin.
 WALL_SAMPLE_M = 0.02
+# A chair whose every command the governor refused this many cycles in a row tries a
+# governor-checked escape (slow turn on the spot or reversal) at this wheel speed (m/s).
+ESCAPE_AFTER = 3
+ESCAPE_SPEED_M_S = 0.1
 
 
 class StartError(RuntimeError):
@@ -202,6 +214,12 @@ class Daemon:
         )
         self.memory = EchoMemory(self.governor.sonars)
         self.wall_points = _sample_walls(self.building.segments(), WALL_SAMPLE_M)
+        self.router: RouteFollower | None = None
+        self._escape_side = 0.0
+        self._refused_cycles = 0
+        if config.route.enabled:
+            polygons = [np.asarray(p.points, dtype=float) for p in self.building.polygons]
+            self.router = RouteFollower(RoutePlanner(self.building.segments(), polygons, config.route))
         self.modes = ModeMachine(HysteresisSwitch(config.switch.low_m, config.switch.high_m))
         f = config.faults
         self.monitor = FaultMonitor(
@@ -413,6 +431,8 @@ class Daemon:
         self.odom_pose = np.array([x, y, theta])
         self.localiser.reset((x, y, theta))
         self.memory.reset()  # its frame is the odometry's, which just jumped
+        if self.router is not None:
+            self.router.reset()
         self.pose_known = True
         log.info("pose_set", x=x, y=y, theta=theta)
         return {"ok": True, "pose": [x, y, theta]}
@@ -663,6 +683,14 @@ class Daemon:
         goal = self.modes.goal
         if goal is not None and pose is not None and np.all(np.isfinite(pose)):
             distance, phi = goal_polar((float(pose[0]), float(pose[1]), float(pose[2])), goal)
+        seek_d, seek_phi = distance, phi
+        if self.router is not None and goal is not None and math.isfinite(distance) and self.modes.driving:
+            # intermediate target points: steer along a route on the map, round what was heard
+            heard = self.memory.points_body(odom_now)
+            pose_t = (float(pose[0]), float(pose[1]), float(pose[2]))  # type: ignore[index]
+            steer = self.router.steer(pose_t, goal, EchoMemory._to_world(pose_t, heard) if len(heard) else None)
+            if steer is not None:
+                seek_d, seek_phi = steer
         status = cb_in.status if cb_in is not None else Cb405Status(0)
         # what the switch and the avoidance see: the live ranges, or nearer remembered echoes
         remembered = self.memory.sector_ranges(odom_now, self.avoid_sensors)
@@ -692,7 +720,7 @@ class Daemon:
         wish = (0.0, 0.0)
         if decision.drive:
             if decision.mode == "seek":
-                wish = self.seek.command(distance, phi)
+                wish = self.seek.command(seek_d, seek_phi)
             else:
                 wish = self.avoid.command(*avoid_ranges)
         governed = None
@@ -700,7 +728,9 @@ class Daemon:
             known = [self.memory.points_body(odom_now)]
             if pose is not None:
                 known.append(self._walls_near(pose))
-            result = self.governor.apply(wish[0], wish[1], ranges, np.concatenate(known))
+            points = np.concatenate(known)
+            result = self.governor.apply(wish[0], wish[1], ranges, points)
+            result = self._escape(result, ranges, points, seek_phi)
             command = (result.left_m_s, result.right_m_s)
             governed = result.reason
             if result.reason is not None and result.reason.startswith("non-finite"):
@@ -733,6 +763,41 @@ class Daemon:
         if self.notifier is not None and not faults and not degraded and decision.mode != "fault":
             self.notifier.watchdog()
         return rec
+
+    def _escape(self, result: Any, ranges: list[float | None], points: np.ndarray, phi: float) -> Any:
+        """A parked chair's way out: after `ESCAPE_AFTER` cycles in which the governor refused
+        the controller's command, a slow turn on the spot (towards the route first) or a slow
+        reversal, each checked by the same governor against the live echoes, the remembered
+        ones and the map's walls with the swept footprint. The first it lets through (possibly
+        slowed) is sent; when it refuses them all, the chair stays stopped."""
+        refused = result.stopped and result.reason is not None and result.reason.startswith("obstacle")
+        if not refused:
+            self._refused_cycles = 0
+            self._escape_side = 0.0
+            return result
+        self._refused_cycles += 1
+        if self._refused_cycles < ESCAPE_AFTER or not self.config.route.escape:
+            return result
+        # The walls the governor checks the chair's blind sides against are placed by the
+        # EKF pose: no escape unless the estimate is sure (as for the echoes the map explains).
+        cov = self.localiser.cov
+        if not (self.pose_known and math.sqrt(max(0.0, float(cov[0, 0] + cov[1, 1]))) <= MAP_EXPLAINS_SD_M):
+            return result
+        v = ESCAPE_SPEED_M_S
+        # one way round for the whole episode (towards the route at its start): no dithering
+        if self._escape_side == 0.0:
+            self._escape_side = 1.0 if phi >= 0.0 else -1.0
+        side = self._escape_side
+        for left, right in ((-side * v, side * v), (side * v, -side * v), (-v, -v),
+                            (-v, -0.5 * v), (-0.5 * v, -v)):
+            tried = self.governor.apply(left, right, ranges, points)
+            if not tried.stopped:
+                log.info("escape", left_m_s=tried.left_m_s, right_m_s=tried.right_m_s,
+                         after_cycles=self._refused_cycles)
+                if self.router is not None:
+                    self.router.reset()
+                return dataclasses.replace(tried, reason=f"escape after {self._refused_cycles} refused cycles")
+        return result
 
     def _walls_near(self, pose: np.ndarray, radius_m: float = 2.0) -> np.ndarray:
         """The map's walls near the estimated pose, as points in the body frame."""

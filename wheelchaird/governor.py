@@ -14,8 +14,9 @@ Order of the checks, each on the pair (left, right) in m/s:
    + braking, `SweptRegion`), and along the ramp the wheels really follow
    from the previous command (`Governor.ramp_trajectory`). "Points": every
    echo's arc across its beam, the arcs of recent echoes kept in the odometry
-   frame (`EchoMemory`), and the map's walls at the estimated pose (given by
-   the daemon with the remembered points).
+   frame (`EchoMemory`, aged only while the chair moves), and the map's walls
+   at the estimated pose (given by the daemon with the remembered points).
+   The daemon's escape motions (slow turns, reversals) go through `apply` too.
 
 A zero command is sent as zero at once: the board ramps the wheels down at
 its ACCEL_LIMIT, and waiting a period to ask for the stop would only add a
@@ -336,6 +337,11 @@ class Governor:
         return GovernorResult(left_m_s, right_m_s, reason)
 
 
+# A cycle in which the chair moved less than this did not age the remembered echoes.
+MOVED_M = 0.01
+MOVED_RAD = 0.01
+
+
 class EchoMemory:
     """Recent echoes kept in the odometry frame, so an obstacle that left every beam is not forgotten.
 
@@ -359,6 +365,10 @@ class EchoMemory:
         self.forget_beyond_m = 4.0
         self._points = np.zeros((0, 2))
         self._times = np.zeros(0)
+        # The age clock runs only while the chair moves: a parked chair keeps what it
+        # heard (an obstacle next to it does not vanish because the chair waited).
+        self._clock_s = 0.0
+        self._last: tuple[float, tuple[float, float, float]] | None = None
 
     def __len__(self) -> int:
         return len(self._points)
@@ -366,6 +376,19 @@ class EchoMemory:
     def reset(self) -> None:
         self._points = np.zeros((0, 2))
         self._times = np.zeros(0)
+        self._last = None
+
+    def _age_clock(self, t_s: float, pose: Sequence[float]) -> float:
+        """Seconds of motion so far: time passes for the memory only in cycles the chair moved."""
+        here = (float(pose[0]), float(pose[1]), float(pose[2]))
+        if self._last is not None:
+            t0, p0 = self._last
+            moved = math.hypot(here[0] - p0[0], here[1] - p0[1]) > MOVED_M or abs(
+                math.remainder(here[2] - p0[2], math.tau)) > MOVED_RAD
+            if moved:
+                self._clock_s += max(t_s - t0, 0.0)
+        self._last = (t_s, here)
+        return self._clock_s
 
     @staticmethod
     def _to_world(pose: Sequence[float], body: np.ndarray) -> np.ndarray:
@@ -387,6 +410,7 @@ class EchoMemory:
         if not all(math.isfinite(v) for v in pose):
             self.reset()
             return
+        t_s = self._age_clock(t_s, pose)
         # Forget by evidence (a beam looking through), by distance (out of reach),
         # and by age: a spurious arc point no beam ever looks through again would
         # otherwise block the chair for good. The age limit is the weak point:

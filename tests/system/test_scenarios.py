@@ -32,7 +32,7 @@ def test_scenario_arrives_without_collision(name: str, tmp_path: Path) -> None:
     assert outcome.t <= spec.time_limit
     # arrived by the estimate; the truth is near the goal too (EKF error + tolerance)
     x, y, _ = run.emulator.true_pose()
-    assert math.hypot(x - spec.goal.x, y - spec.goal.y) < spec.goal_tolerance + 0.25, run.summary()
+    assert math.hypot(x - spec.goal.x, y - spec.goal.y) < spec.goal_tolerance + 0.05, run.summary()
     # the telemetry says the same, cycle by cycle
     tele = read_telemetry(path)
     assert tele.end is not None and tele.end["result"] == "arrived"
@@ -47,8 +47,9 @@ def test_scenario_arrives_without_collision(name: str, tmp_path: Path) -> None:
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", PAPER[:4])
-def test_no_seed_collides(name: str, tmp_path: Path) -> None:
-    """The same scenario with seeds 1..8 (noise, dropouts): it may time out, it must never collide."""
+def test_every_seed_arrives_without_collision(name: str, tmp_path: Path) -> None:
+    """The same scenario with seeds 1..8 (noise, dropouts): every one arrives, in truth within the
+    goal tolerance + 0.05 m (two fig12 seeds end at 0.27 m), and none collides (docs/safety.md)."""
     import re
 
     source = SCENARIOS / f"{name}.toml"
@@ -56,7 +57,6 @@ def test_no_seed_collides(name: str, tmp_path: Path) -> None:
     map_rel = re.search(r'^map = "([^"]+)"', text, re.M)
     assert map_rel is not None
     text = text.replace(map_rel.group(0), f'map = "{(source.parent / map_rel.group(1)).resolve()}"')
-    arrived = 0
     for seed in range(1, 9):
         path = tmp_path / f"{name}-{seed}.toml"
         path.write_text(re.sub(r"^seed = \d+", f"seed = {seed}", text, flags=re.M))
@@ -67,5 +67,8 @@ def test_no_seed_collides(name: str, tmp_path: Path) -> None:
         finally:
             run.finish()
         assert outcome.result != "collision", run.summary()
-        arrived += outcome.result == "arrived"
-    assert arrived >= 4, f"{name}: only {arrived} of 8 seeds arrived"
+        assert not run.emulator.collided, run.summary()
+        assert outcome.result == "arrived", f"seed {seed}: {run.summary()}"
+        spec = run.emulator.scenario.spec
+        x, y, _ = run.emulator.true_pose()
+        assert math.hypot(x - spec.goal.x, y - spec.goal.y) <= spec.goal_tolerance + 0.05, f"seed {seed}: {run.summary()}"

@@ -216,8 +216,11 @@ def test_echo_memory_keeps_what_left_the_beam_and_forgets_what_a_beam_sees_throu
     # they feed the sector ranges (left / front / right of the front sensor)
     sectors = memory.sector_ranges((0.5, 0.0, 0.0), [0, 1, 2])
     assert sectors[0] is not None and sectors[2] is not None
-    # too old: forgotten
+    # a parked chair keeps them: the memory ages only while the chair moves
     memory.update(100.0, (0.5, 0.0, 0.0), [None, None, None, None])
+    assert len(memory) == len(kept)
+    # 40 s of motion later: too old, forgotten
+    memory.update(140.0, (0.55, 0.0, 0.0), [None, None, None, None])
     assert len(memory) == 0
 
 
@@ -252,3 +255,23 @@ def test_echo_memory_does_not_keep_echoes_the_map_explains() -> None:
     # only the front echo's arc: the left one is a mapped wall (the governor checks walls itself)
     assert len(kept) > 0
     assert np.allclose(np.hypot(kept[:, 0] - 0.8, kept[:, 1]), 0.9)
+
+
+def test_escape_motions_are_checked_like_forward_ones() -> None:
+    # what the daemon's escape asks for (slow turn on the spot, slow reversal) is refused
+    # when a remembered point or wall lies where the swept footprint goes
+    g = governor()
+    # a point just outside the front-left corner, on the circle that corner sweeps
+    # turning left on the spot (radius |corner|): a left turn swings into it
+    corner = np.array([FOOTPRINT.front_x, FOOTPRINT.width / 2])
+    angle = math.atan2(corner[1], corner[0]) + 0.15
+    point = np.hypot(*corner) * np.array([[math.cos(angle), math.sin(angle)]])
+    assert g.apply(-0.1, 0.1, FAR, point).stopped
+    g.reset()
+    assert not g.apply(0.1, -0.1, FAR, point).stopped  # turning right swings away from it
+    g.reset()
+    # a point 0.1 m behind the back edge: reversing is refused, going forward is not
+    behind = np.array([[FOOTPRINT.back_x - 0.1, 0.0]])
+    assert g.apply(-0.1, -0.1, FAR, behind).stopped
+    g.reset()
+    assert not g.apply(0.1, 0.1, FAR, behind).stopped
