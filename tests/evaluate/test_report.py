@@ -29,13 +29,15 @@ def test_aggregate_success_medians_and_worst_cases() -> None:
     runs = [
         run("door", 1, time_to_goal_s=100.0, min_clearance_m=0.30, mean_nees=2.9),
         run("door", 2, time_to_goal_s=120.0, min_clearance_m=0.10, mean_nees=9.0),
-        run("door", 3, result="timeout", time_to_goal_s=None, min_clearance_m=0.20, mean_nees=0.5, path_length_ratio=1.0),
+        run("door", 3, result="timeout", time_to_goal_s=None, min_clearance_m=0.20, mean_nees=0.5, path_length_ratio=1.0,
+            goal_miss_m=2.5),
     ]
     agg = aggregate(runs)
     assert agg["runs"] == 3 and agg["arrived"] == 2
     assert agg["success_rate"] == pytest.approx(2 / 3)
     assert agg["median_time_to_goal_s"] == pytest.approx(110.0)  # over the runs that arrived
     assert agg["median_path_length_ratio"] == pytest.approx(10.0 / 9.0)  # the cut-short run's 1.0 left out
+    assert agg["worst_goal_miss_m"] == pytest.approx(0.1)  # the timeout's own miss is its failure, not a miss
     assert agg["worst_time_to_goal_s"] == 120.0 and agg["worst_time_to_goal_s_seed"] == 2
     assert agg["worst_min_clearance_m"] == 0.10 and agg["worst_min_clearance_m_seed"] == 2
     # NEES is worst furthest from 3 in ratio: 0.5 (3/6) is worse than 9 (3 x 3).

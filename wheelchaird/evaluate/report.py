@@ -3,10 +3,11 @@
 A report is JSON: `{"version": 1, "runs": [RunMetrics...], "scenarios":
 {name: aggregate}}`. An aggregate has the success rate (runs that arrived),
 the collision count, and for each figure its median over the runs and its
-worst case (with the seed of the worst run). Time to goal, path length and
-path-length ratio are taken over the runs that arrived (a run cut short by a
-timeout or a collision has a short path, not an efficient one); the other
-figures over every run. "Worst" and "better" follow each figure's direction:
+worst case (with the seed of the worst run). Time to goal, path length,
+path-length ratio and goal miss are taken over the runs that arrived (a run
+cut short by a timeout or a collision has a short path, not an efficient
+one, and its miss is its failure, already counted); the other figures over
+every run. "Worst" and "better" follow each figure's direction:
 less is better for times, ratios and errors, more for clearance and success,
 and closer to 3 (the state dimension) for the mean NEES.
 """
@@ -40,7 +41,7 @@ __all__ = [
 
 REPORT_VERSION = 1
 NEES_TARGET = 3.0  # E[NEES] of a consistent 3-state filter
-ARRIVED_ONLY = frozenset({"time_to_goal_s", "path_length_m", "path_length_ratio"})
+ARRIVED_ONLY = frozenset({"time_to_goal_s", "path_length_m", "path_length_ratio", "goal_miss_m"})
 
 # figure -> direction: "low" (less is better), "high", or "nees" (closer to 3 is better)
 FIGURES: dict[str, str] = {
