@@ -164,7 +164,8 @@ def _allowance(kind: str, max_failures: int) -> tuple[bool, int]:
 
 def soak(hours: float, seed: int = 1, progress: Callable[[str], None] | None = None) -> SoakReport:
     """Run the soak; the report (never raises for what the daemon does: problems are listed)."""
-    rng = random.Random(seed)
+    rng = random.Random(seed)  # the faults
+    goal_rng = random.Random(seed + 1_000_003)  # the goals: a shorter soak is a prefix of a longer one
     report = SoakReport(hours=hours, seed=seed)
     config = daemon_config()
     period = config.cycle.period_s
@@ -199,7 +200,7 @@ def soak(hours: float, seed: int = 1, progress: Callable[[str], None] | None = N
 
         def new_goal() -> tuple[float, float] | None:
             for _ in range(1000):
-                x, y = rng.uniform(bounds[0], bounds[2]), rng.uniform(bounds[1], bounds[3])
+                x, y = goal_rng.uniform(bounds[0], bounds[2]), goal_rng.uniform(bounds[1], bounds[3])
                 if daemon.building.contains_free(x, y, 0.9):
                     reply = s.control("goto", x=x, y=y)
                     if reply.get("ok"):
@@ -279,7 +280,10 @@ def soak(hours: float, seed: int = 1, progress: Callable[[str], None] | None = N
                                 active.problems.append(f"detected {latency} cycles late or commanded {step.cmd}")
                         elif active is None:
                             report.holds_without_fault += 1
-                            report.problems.append(f"t = {step.t:.1f}: {step.mode} ({step.reason}) with no fault injected")
+                            report.problems.append(f"t = {step.t:.1f}: {step.mode} ({step.reason}) with no fault injected; "
+                                                   f"the last cycles and the faults of the last 10 min:")
+                            report.problems += [f"    {line}" for line in recent]
+                            report.problems.append(f"    {[f.spec for f in faults if now - 600.0 < f.at <= now]}")
                     if step.cmd is not None and any(step.cmd):
                         report.problems.append(f"t = {step.t:.1f}: commanded {step.cmd} while {step.mode}")
                     if any(a[2] or a[3] for a in step.applied):
