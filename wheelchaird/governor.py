@@ -340,6 +340,8 @@ class Governor:
 # A cycle in which the chair moved less than this did not age the remembered echoes.
 MOVED_M = 0.01
 MOVED_RAD = 0.01
+# Remembered points closer together than this are one point (m).
+DEDUP_M = 0.02
 
 
 class EchoMemory:
@@ -438,6 +440,13 @@ class EchoMemory:
             arcs = np.concatenate(new)
             self._points = np.concatenate([self._points, self._to_world(pose, arcs)])
             self._times = np.concatenate([self._times, np.full(len(arcs), t_s)])
+            # A parked chair hears the same arcs every cycle: keep one point (the newest)
+            # per DEDUP_M cell, so the memory (and every check over it) stays bounded.
+            keys = np.floor(self._points / DEDUP_M).astype(np.int64)
+            flat = keys[:, 0] * 1_000_003 + keys[:, 1]
+            _, last = np.unique(flat[::-1], return_index=True)
+            keep_idx = np.sort(len(flat) - 1 - last)
+            self._points, self._times = self._points[keep_idx], self._times[keep_idx]
 
     def points_body(self, pose: Sequence[float]) -> np.ndarray:
         """The remembered points in the body frame at `pose`."""

@@ -51,6 +51,8 @@ class RouteSettings(BaseModel):
     blocked_cost: float = Field(50.0, ge=1.0, description="cost factor of a cell under hard_m")
     lookahead_m: float = Field(1.0, gt=0.0, description="the seeker steers at the route point this far ahead, m")
     replan_every: int = Field(5, ge=1, description="plan again every this many cycles (with the remembered echoes)")
+    max_expansions: int = Field(
+        15000, ge=100, description="give up a plan after this many grid cells (a cycle's time budget)")
     obstacle_radius_m: float = Field(0.05, ge=0.0, description="a remembered echo point is a disc this big, m")
 
 
@@ -207,6 +209,7 @@ class RoutePlanner:
         closed = bytearray(nx * ny)
         heap = [(0.0, 0.0, start_i)]
         found = False
+        expanded = 0
         while heap:
             _, g, node = heapq.heappop(heap)
             if closed[node]:
@@ -215,6 +218,9 @@ class RoutePlanner:
                 found = True
                 break
             closed[node] = 1
+            expanded += 1
+            if expanded > s.max_expansions:
+                return None  # the cycle has a deadline: the seeker heads for the goal itself
             y, x = divmod(node, nx)
             for dx, dy, step in _MOVES:
                 x2, y2 = x + dx, y + dy

@@ -275,3 +275,14 @@ def test_escape_motions_are_checked_like_forward_ones() -> None:
     assert g.apply(-0.1, -0.1, FAR, behind).stopped
     g.reset()
     assert not g.apply(0.1, 0.1, FAR, behind).stopped
+
+
+def test_a_parked_chair_hearing_the_same_echo_keeps_a_bounded_memory() -> None:
+    from wheelchaird.governor import EchoMemory
+
+    memory = EchoMemory(SONARS)
+    memory.update(0.0, (0.0, 0.0, 0.0), [0.6, 0.9, None, None])
+    once = len(memory)
+    for k in range(1, 200):
+        memory.update(float(k), (0.0, 0.0, 0.0), [0.6, 0.9, None, None])
+    assert 0 < len(memory) <= once  # the same arcs are not stored 200 times
