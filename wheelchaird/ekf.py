@@ -73,6 +73,9 @@ class EkfParams(BaseModel):
     max_incidence_rad: float = Field(
         0.45, ge=0.0, lt=math.pi / 2, description="skip a wall whose echo ray meets it more obliquely (glancing)"
     )
+    max_used_range_m: float = Field(
+        2.9, gt=0.0, description="use no sonar reading farther than this, m: the widest, weakest echoes"
+    )
     integration: Integration = "midpoint"
     min_variance: float = Field(1e-10, gt=0.0, description="floor of P's eigenvalues when it is repaired")
 
@@ -522,6 +525,13 @@ class Ekf:
                 continue
             if status != "used" or plane is None:
                 outcomes.append(status)
+                nis.append(None)
+                continue
+            if z > self.params.max_used_range_m:
+                # at the edge of its range a sonar's cone is widest and its echo weakest: with a
+                # wide covariance such a reading of another wall passed the gate and carried the
+                # estimate 2 m away in one cycle (the soak, seed 2, t = 225 s)
+                outcomes.append("gate")
                 nis.append(None)
                 continue
             # Re-linearise at the current (sequentially updated) state.

@@ -230,7 +230,7 @@ def test_update_equals_the_textbook_joseph_form_and_keeps_P_spd() -> None:
             x0, P0 = ekf.pose, ekf.cov
             d, H = range_model(x0, MOUNTS[i], plane, HALF[i])
             z = d + rng.normal(0, 0.03)
-            ranges = [None] * 4
+            ranges = [None] * len(CHAIR.sensors)
             ranges[i] = z
             rep = ekf.update_ranges(ranges)
             if rep.outcomes[i] != "used":
@@ -246,10 +246,10 @@ def test_a_person_in_front_of_a_wall_is_rejected_by_the_gate() -> None:
     ekf = Ekf(EkfParams(), CHAIR, ROOM)
     ekf.reset((3.0, 2.0, 0.0), np.diag([0.05**2, 0.05**2, 0.03**2]))
     before = ekf.pose
-    rep = ekf.update_ranges([None, 1.0, None, None])  # wall expected at 2.2 m, a person at 1.0 m
+    rep = ekf.update_ranges([None, 1.0] + [None] * (len(CHAIR.sensors) - 2))  # wall expected at 2.2 m, a person at 1.0 m
     assert rep.rejected_gate == [1] and rep.nis[1] is not None and rep.nis[1] > chi2_1dof(0.99)
     np.testing.assert_array_equal(ekf.pose, before)
-    rep = ekf.update_ranges([None, 2.23, None, None])  # the wall itself is used
+    rep = ekf.update_ranges([None, 2.23] + [None] * (len(CHAIR.sensors) - 2))  # the wall itself is used
     assert rep.used == [1] and ekf.pose[0] < before[0]
 
 
@@ -258,7 +258,7 @@ def test_gate_probability_is_configurable() -> None:
     loose.reset((3.0, 2.0, 0.0), np.diag([0.05**2, 0.05**2, 0.03**2]))
     strict = Ekf(EkfParams(gate_probability=0.5), CHAIR, ROOM)
     strict.reset((3.0, 2.0, 0.0), np.diag([0.05**2, 0.05**2, 0.03**2]))
-    z = [None, 2.2 + 0.2, None, None]  # about 3.5 sigma
+    z = [None, 2.2 + 0.2] + [None] * (len(CHAIR.sensors) - 2)  # about 3.5 sigma
     assert loose.update_ranges(z).used == [1]
     assert strict.update_ranges(z).rejected_gate == [1]
 
@@ -266,8 +266,8 @@ def test_gate_probability_is_configurable() -> None:
 def test_no_echo_and_invalid_readings_give_no_row() -> None:
     ekf = Ekf(EkfParams(), CHAIR, ROOM)
     ekf.reset((3.0, 2.0, 0.0))
-    rep = ekf.update_ranges([None, math.nan, -1.0, None])
-    assert rep.outcomes == ("no_echo", "invalid", "invalid", "no_echo")
+    rep = ekf.update_ranges([None, math.nan, -1.0] + [None] * (len(CHAIR.sensors) - 3))
+    assert rep.outcomes == ("no_echo", "invalid", "invalid") + ("no_echo",) * (len(CHAIR.sensors) - 3)
     np.testing.assert_array_equal(ekf.pose, [3.0, 2.0, 0.0])
 
 
@@ -283,7 +283,7 @@ def test_encoder_pose_rows_option() -> None:
     on = Ekf(EkfParams(use_encoder_pose_rows=True), CHAIR, ROOM)
     for e in (off, on):
         e.reset((3.0, 2.0, 0.0))
-        e.update_ranges([None] * 4, encoder_pose=(3.05, 2.0, 0.0))
+        e.update_ranges([None] * len(CHAIR.sensors), encoder_pose=(3.05, 2.0, 0.0))
     assert off.pose[0] == 3.0 and on.pose[0] > 3.0
     assert np.trace(on.cov) < np.trace(off.cov)  # the double counting: confidence from re-used data
 
@@ -389,3 +389,18 @@ def test_drifting_odometry_with_a_wall_in_view_stays_well_below_odometry() -> No
     _, err_ekf, err_odo = _run(rng, 45, params, radius_error=(0.04, -0.03), uniform_noise=False)
     assert err_odo[-1] > 0.3  # the drift is real
     assert err_ekf[-1] < 0.3 * err_odo[-1] and err_ekf.max() < 0.25
+
+
+def test_a_reading_at_the_edge_of_the_sonars_range_is_not_used() -> None:
+    # the front sensor at (3.0 + 0.8, 2.0) faces the east wall 2.2 m away; seen from 0.93 m
+    # nearer (a chair far less sure of where it is), the wall reads 2.95 m: with a wide
+    # covariance that row would pass the gate, and the widest, weakest echo is not trusted
+    ekf = Ekf(EkfParams(), CHAIR, ROOM)
+    ekf.reset((3.0, 2.0, 0.0), np.diag([1.0, 1.0, 0.05]))
+    far = [None, 2.95] + [None] * (len(CHAIR.sensors) - 2)
+    rep = ekf.update_ranges(far)
+    assert rep.outcomes[1] == "gate" and rep.nis[1] is None
+    np.testing.assert_array_equal(ekf.pose, [3.0, 2.0, 0.0])
+    ekf = Ekf(EkfParams(max_used_range_m=3.0), CHAIR, ROOM)
+    ekf.reset((3.0, 2.0, 0.0), np.diag([1.0, 1.0, 0.05]))
+    assert ekf.update_ranges(far).outcomes[1] == "used"
