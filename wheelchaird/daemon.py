@@ -48,6 +48,8 @@ from wheelchaird.cycle import CycleTimer, wait_until
 from wheelchaird.ekf import Ekf
 from wheelchaird.errors import ConfigError
 from wheelchaird.governor import EchoMemory, Footprint, Governor, GovernorSettings, SonarMount
+from wheelchaird.mapwalls import MapWalls
+from wheelchaird.sonar_age import fired_from, to_present
 from wheelchaird.link import BoardLink, LinkError, transact_all
 from wheelchaird.mapfile import MapModel, load_map
 from wheelchaird.modes import DRIVING, FaultMonitor, FaultSettings, ModeMachine, Observation
@@ -69,6 +71,9 @@ MAP_EXPLAINS_M = 0.10
 MAP_EXPLAINS_SD_M = 0.15
 # Spacing of the map's wall points the governor checks (m): below the lateral margin.
 WALL_SAMPLE_M = 0.02
+# Walls this near the chair may explain an echo the memory would keep (the sensors sit
+# up to 0.8 m ahead of the axle, and the memory keeps echoes up to 1.5 m).
+EXPLAIN_RADIUS_M = 2.5
 # A chair whose every command the governor refused this many cycles in a row tries a
 # governor-checked escape (slow turn on the spot or reversal) at this wheel speed (m/s).
 ESCAPE_AFTER = 3
@@ -213,9 +218,10 @@ class Daemon:
             [SonarMount(s.x, s.y, s.theta, s.half_angle) for s in self.chair.sensors],
         )
         self.memory = EchoMemory(self.governor.sonars)
-        self.wall_points = _sample_walls(self.building.segments(), WALL_SAMPLE_M)
+        self.walls = MapWalls(self.building.segments(), WALL_SAMPLE_M)
         self.router: RouteFollower | None = None
         self._escape_side = 0.0
+        self._escape_pick: int | None = None
         self._refused_cycles = 0
         if config.route.enabled:
             polygons = [np.asarray(p.points, dtype=float) for p in self.building.polygons]
@@ -658,22 +664,29 @@ class Daemon:
                 self.odom_pose = np.asarray(step.pose, dtype=float)
                 if step.valid:
                     self.localiser.predict(step.v_left_m_s, step.v_right_m_s, step.dt_s)
+        # The sweep is up to 0.4 s old: the EKF and the avoidance read each range as its sensor
+        # would take it now; the safety checks draw each echo from where its sensor fired.
+        present: list[float | None] = list(ranges)
+        fired: list[SonarMount] | None = None
+        if cb_in is not None and pic_in is not None and step.valid:
+            v = (step.v_left_m_s + step.v_right_m_s) / 2.0
+            omega = (step.v_right_m_s - step.v_left_m_s) / self.chair.drive.track_m
+            ages = [a / 1000.0 for a in pic_in.ages_ms[: len(ranges)]]
+            present = to_present(ranges, ages, self.governor.sonars, v, omega)
+            fired = fired_from(self.governor.sonars, ages, v, omega)
         explained: list[bool] | None = None
         if self.pose_known and pic_in is not None:
-            report = self.localiser.update(list(ranges))
-            expected = getattr(report, "expected_m", None)
+            self.localiser.update(list(present))
             cov = self.localiser.cov
             sure = math.sqrt(max(0.0, float(cov[0, 0] + cov[1, 1]))) <= MAP_EXPLAINS_SD_M
-            if expected is not None and sure:
-                # an echo where the map says a wall is: the wall check covers it, and its
-                # arc (most of which is empty) need not be remembered
-                explained = [
-                    r is not None and e is not None and abs(r - e) <= MAP_EXPLAINS_M
-                    for r, e in zip(ranges, expected)
-                ]
+            if sure:
+                # an echo where the map has a surface (a wall, a jamb, a corner): the wall
+                # check covers it, and its arc (most of which is empty) need not be remembered
+                walls = self.walls.near(self.localiser.pose, EXPLAIN_RADIUS_M)
+                explained = self.walls.explains(walls, fired or self.governor.sonars, ranges, MAP_EXPLAINS_M)
         odom_now = tuple(float(v) for v in self.odometry.pose)
         if pic_in is not None:
-            self.memory.update(self.clock.now(), odom_now, ranges, explained)
+            self.memory.update(self.clock.now(), odom_now, ranges, explained, fired)
         pose = self.localiser.pose if self.pose_known else None
         cov = self.localiser.cov if self.pose_known else None
         if pose is not None and not (np.all(np.isfinite(pose)) and cov is not None and np.all(np.isfinite(cov))):
@@ -694,7 +707,12 @@ class Daemon:
         status = cb_in.status if cb_in is not None else Cb405Status(0)
         # what the switch and the avoidance see: the live ranges, or nearer remembered echoes
         remembered = self.memory.sector_ranges(odom_now, self.avoid_sensors)
-        avoid_ranges = [_nearer(ranges[i], m) for i, m in zip(self.avoid_sensors, remembered)]
+        # With the route on, a wall the map explains is the route's to steer round (it plans
+        # through the door with clearance); the switch and the avoidance react to what the map
+        # does not know. The governor checks both either way.
+        mapped = explained if (explained is not None and self.router is not None) else [False] * len(present)
+        avoid_ranges = [_nearer(None if mapped[i] else present[i], m)
+                        for i, m in zip(self.avoid_sensors, remembered)]
         obs = Observation(
             cb405_read=cb_in is not None,
             cb405_failed_out=self.monitor.failed_out("cb405"),
@@ -727,10 +745,10 @@ class Daemon:
         if decision.drive:
             known = [self.memory.points_body(odom_now)]
             if pose is not None:
-                known.append(self._walls_near(pose))
+                known.append(self.walls.near(pose))
             points = np.concatenate(known)
-            result = self.governor.apply(wish[0], wish[1], ranges, points)
-            result = self._escape(result, ranges, points, seek_phi)
+            result = self.governor.apply(wish[0], wish[1], ranges, points, explained, fired)
+            result = self._escape(result, ranges, points, seek_phi, explained, fired)
             command = (result.left_m_s, result.right_m_s)
             governed = result.reason
             if result.reason is not None and result.reason.startswith("non-finite"):
@@ -764,7 +782,8 @@ class Daemon:
             self.notifier.watchdog()
         return rec
 
-    def _escape(self, result: Any, ranges: list[float | None], points: np.ndarray, phi: float) -> Any:
+    def _escape(self, result: Any, ranges: list[float | None], points: np.ndarray, phi: float,
+                explained: list[bool] | None = None, fired: list[SonarMount] | None = None) -> Any:
         """A parked chair's way out: after `ESCAPE_AFTER` cycles in which the governor refused
         the controller's command, a slow turn on the spot (towards the route first) or a slow
         reversal, each checked by the same governor against the live echoes, the remembered
@@ -774,6 +793,7 @@ class Daemon:
         if not refused:
             self._refused_cycles = 0
             self._escape_side = 0.0
+            self._escape_pick = None
             return result
         self._refused_cycles += 1
         if self._refused_cycles < ESCAPE_AFTER or not self.config.route.escape:
@@ -788,24 +808,27 @@ class Daemon:
         if self._escape_side == 0.0:
             self._escape_side = 1.0 if phi >= 0.0 else -1.0
         side = self._escape_side
-        for left, right in ((-side * v, side * v), (side * v, -side * v), (-v, -v),
-                            (-v, -0.5 * v), (-0.5 * v, -v)):
-            tried = self.governor.apply(left, right, ranges, points)
+        # The turn towards the route, a straight creep forward (the motion the beams cover
+        # best), the other turn, then reversals. The motion that got through last time is
+        # tried first: alternating between two turns that each get a little way would dither
+        # on the spot for ever.
+        moves = [(-side * v, side * v), (0.5 * v, 0.5 * v), (side * v, -side * v), (-v, -v),
+                 (-v, -0.5 * v), (-0.5 * v, -v)]
+        order = list(range(len(moves)))
+        if self._escape_pick is not None:
+            order.remove(self._escape_pick)
+            order.insert(0, self._escape_pick)
+        for pick in order:
+            left, right = moves[pick]
+            tried = self.governor.apply(left, right, ranges, points, explained, fired)
             if not tried.stopped:
+                self._escape_pick = pick
                 log.info("escape", left_m_s=tried.left_m_s, right_m_s=tried.right_m_s,
                          after_cycles=self._refused_cycles)
                 if self.router is not None:
                     self.router.reset()
                 return dataclasses.replace(tried, reason=f"escape after {self._refused_cycles} refused cycles")
         return result
-
-    def _walls_near(self, pose: np.ndarray, radius_m: float = 2.0) -> np.ndarray:
-        """The map's walls near the estimated pose, as points in the body frame."""
-        pts = self.wall_points
-        if not len(pts):
-            return np.zeros((0, 2))
-        near = np.hypot(pts[:, 0] - pose[0], pts[:, 1] - pose[1]) < radius_m
-        return EchoMemory._to_body(tuple(float(v) for v in pose), pts[near])
 
     def _record(self, k: int, t: float, pose: Any, cov: Any, compute_ms: float) -> CycleRecord:
         goal = self.modes.goal
@@ -896,16 +919,6 @@ class Daemon:
         for client in (self.cb405, self.pic):
             if client is not None:
                 client.link.close()
-
-
-def _sample_walls(segments: np.ndarray, step_m: float) -> np.ndarray:
-    """Points every `step_m` along every wall and polygon edge of the map (world frame)."""
-    out = []
-    for x1, y1, x2, y2 in np.asarray(segments, dtype=float).reshape(-1, 4):
-        n = max(1, int(math.ceil(math.hypot(x2 - x1, y2 - y1) / step_m)))
-        u = np.linspace(0.0, 1.0, n + 1)
-        out.append(np.stack([x1 + u * (x2 - x1), y1 + u * (y2 - y1)], axis=-1))
-    return np.concatenate(out) if out else np.zeros((0, 2))
 
 
 def _nearer(a: float | None, b: float | None) -> float | None:

@@ -271,10 +271,15 @@ class Governor:
         return s.stop_distance_m + v * s.period_s + v * v / (2.0 * s.max_accel_m_s2)
 
     def obstacle(self, left_m_s: float, right_m_s: float, ranges_m: Sequence[float | None],
-                 travel_m: float | None = None) -> int | None:
-        """The index of a sensor whose echo lies in the swept region, or None."""
-        for index, (mount, range_m) in enumerate(zip(self.sonars, ranges_m)):
-            if range_m is None or range_m > self._relevant_m:
+                 travel_m: float | None = None, explained: Sequence[bool] | None = None,
+                 mounts: Sequence[SonarMount] | None = None) -> int | None:
+        """The index of a sensor whose echo lies in the swept region, or None. An echo the map
+        `explained` is skipped: the mapped surface it came from is among the remembered points
+        (the walls), exactly placed, where the echo's arc spreads across the whole beam."""
+        skip = explained if explained is not None else [False] * len(self.sonars)
+        sonars = self.sonars if mounts is None else mounts
+        for index, (mount, range_m, known) in enumerate(zip(sonars, ranges_m, skip)):
+            if range_m is None or range_m > self._relevant_m or known:
                 continue
             if self.region.hits(left_m_s, right_m_s, echo_arc(mount, range_m), travel_m).any():
                 return index
@@ -286,9 +291,13 @@ class Governor:
         right_m_s: float,
         ranges_m: Sequence[float | None],
         remembered: np.ndarray | None = None,
+        explained: Sequence[bool] | None = None,
+        mounts: Sequence[SonarMount] | None = None,
     ) -> GovernorResult:
-        """The command to write this period, given the controller's wish, the latest ranges and
-        the remembered echo points (body frame, see `EchoMemory`)."""
+        """The command to write this period, given the controller's wish, the latest ranges, the
+        remembered echo points (body frame, see `EchoMemory`, with the map's walls) and which
+        ranges the map explains (their surfaces are among `remembered`). `mounts`: where each
+        sensor was (body frame now) when its reading was fired, if not where it is mounted."""
         s = self.settings
         if not (math.isfinite(left_m_s) and math.isfinite(right_m_s)):
             return self._zero("non-finite command")
@@ -311,14 +320,17 @@ class Governor:
         # remembered lies within the travel to the next decision plus braking.
         if max(abs(left_m_s), abs(right_m_s)) >= _EPS_SPEED:
             blocked: int | None = None
-            known = [echo_arc(m, r) for m, r in zip(self.sonars, ranges_m) if r is not None and r <= self._relevant_m]
+            skip = explained if explained is not None else [False] * len(self.sonars)
+            sonars = self.sonars if mounts is None else mounts
+            known = [echo_arc(m, r) for m, r, e in zip(sonars, ranges_m, skip)
+                     if r is not None and r <= self._relevant_m and not e]
             if remembered is not None and len(remembered):
                 known.append(np.asarray(remembered, dtype=float).reshape(-1, 2))
             points = np.concatenate(known) if known else np.zeros((0, 2))
             for scale in _SCALES:
                 l, r = left_m_s * scale, right_m_s * scale
                 travel = self.travel_m(l, r)
-                blocked = self.obstacle(l, r, ranges_m, travel)
+                blocked = self.obstacle(l, r, ranges_m, travel, explained, mounts)
                 if blocked is None and remembered is not None and len(remembered):
                     if self.region.hits(l, r, remembered, travel).any():
                         blocked = -1
@@ -342,6 +354,11 @@ MOVED_M = 0.01
 MOVED_RAD = 0.01
 # Remembered points closer together than this are one point (m).
 DEDUP_M = 0.02
+# A remembered point steers the switch and the avoidance only when it lies ahead of the
+# front edge less this (m): one beside the chair is where no beam of the paper's layout
+# looks, and steering away from it turns the chair into whatever is on its other side
+# (the governor already keeps the chair from turning into it).
+AHEAD_SLACK_M = 0.1
 
 
 class EchoMemory:
@@ -350,35 +367,62 @@ class EchoMemory:
     The sonars are sparse: a carton seen ahead at 0.9 m leaves the narrow
     front beam as the chair closes in, and nothing sees the chair's front
     corners up close. So each echo's arc (where it could have come from) is
-    remembered for `memory_s` in the odometry frame (dead reckoning is exact
-    enough over a few metres), and forgotten point by point as soon as a
-    later beam looks through it (the sensor reads farther than the point:
-    that part of the arc was empty). What is left is checked by the governor
-    like a live echo, and fed to the switch and the avoidance controller as
-    the range of the sector it lies in.
+    remembered in the odometry frame (dead reckoning is exact enough over a
+    few metres), and forgotten point by point as soon as a later beam looks
+    through it (the sensor reads farther than the point: that part of the arc
+    was empty). What is left is checked by the governor like a live echo, and
+    fed to the switch and the avoidance controller as the range of the sector
+    it lies in.
+
+    An arc is where the echo *may* have come from: one point of it is the
+    obstacle, the rest is usually empty air. A point that a second echo, heard
+    from another place, puts at the same spot (within `confirm_m`) is
+    *confirmed*: two views agree that something is there (triangulation of
+    sonar arcs). Confirmed points near the chair (within `hold_within_m`) never
+    age: only a beam looking through them clears them, so a real obstacle in a
+    blind sector beside the chair cannot be forgotten while the chair
+    manoeuvres next to it (paper-exp1 seed 108 collided that way when every
+    point aged). Unconfirmed points, the arcs' empty spread, age out after
+    `memory_s` seconds of motion, as do points far from the chair, so one
+    echo's spread cannot block a route for good.
     """
 
     def __init__(self, sonars: Sequence[SonarMount], memory_s: float = 30.0, max_range_m: float = 1.5,
-                 clear_margin_m: float = 0.05) -> None:
+                 clear_margin_m: float = 0.05, hold_within_m: float = 1.6, confirm_m: float = 0.06,
+                 new_view_m: float = 0.1, new_view_rad: float = 0.15, same_view_rad: float = 0.35) -> None:
         self.sonars = list(sonars)
         self.memory_s = memory_s
         self.max_range_m = max_range_m
         self.clear_margin_m = clear_margin_m
+        self.hold_within_m = hold_within_m
+        self.confirm_m = confirm_m
+        # A second echo confirms a point only when heard from a sensor pose this different
+        # from the one that put it there: the same view again says nothing new about where
+        # on its arc the obstacle is.
+        self.new_view_m = new_view_m
+        self.new_view_rad = new_view_rad
         self.forget_beyond_m = 4.0
-        self._points = np.zeros((0, 2))
-        self._times = np.zeros(0)
+        self._cos_same_view = math.cos(same_view_rad)
+        self.reset()
         # The age clock runs only while the chair moves: a parked chair keeps what it
         # heard (an obstacle next to it does not vanish because the chair waited).
         self._clock_s = 0.0
-        self._last: tuple[float, tuple[float, float, float]] | None = None
 
     def __len__(self) -> int:
         return len(self._points)
 
+    @property
+    def confirmed(self) -> np.ndarray:
+        """Which points (in the order of `points_body`) two views agree on."""
+        return self._confirmed.copy()
+
     def reset(self) -> None:
         self._points = np.zeros((0, 2))
         self._times = np.zeros(0)
-        self._last = None
+        self._confirmed = np.zeros(0, dtype=bool)
+        self._origins = np.zeros((0, 3))  # the sensor's pose (odometry frame) that heard each point
+        self._source = np.zeros(0, dtype=np.int64)  # the index of the sensor that heard it
+        self._last: tuple[float, tuple[float, float, float]] | None = None
 
     def _age_clock(self, t_s: float, pose: Sequence[float]) -> float:
         """Seconds of motion so far: time passes for the memory only in cycles the chair moved."""
@@ -405,48 +449,85 @@ class EchoMemory:
         dx, dy = world[:, 0] - x, world[:, 1] - y
         return np.stack([c * dx + s * dy, -s * dx + c * dy], axis=-1)
 
+    def _keep(self, mask: np.ndarray) -> None:
+        self._points, self._times = self._points[mask], self._times[mask]
+        self._confirmed, self._origins = self._confirmed[mask], self._origins[mask]
+        self._source = self._source[mask]
+
+    def _sensor_pose(self, pose: Sequence[float], mount: SonarMount) -> tuple[float, float, float]:
+        x, y, th = (float(v) for v in pose)
+        c, s = math.cos(th), math.sin(th)
+        return (x + c * mount.x - s * mount.y, y + s * mount.x + c * mount.y, th + mount.theta)
+
     def update(self, t_s: float, pose: Sequence[float], ranges_m: Sequence[float | None],
-               explained: Sequence[bool] | None = None) -> None:
-        """Forget what the current beams see through, then remember the current echoes
-        (except those `explained` by the map: the governor checks the map's walls anyway)."""
+               explained: Sequence[bool] | None = None, mounts: Sequence[SonarMount] | None = None) -> None:
+        """Forget what the current beams see through, confirm what they hear again from a new
+        place, then remember the current echoes (except those `explained` by the map: the
+        governor checks the map's walls anyway). `mounts`: where each sensor was (body frame
+        at `pose`) when its reading was fired, if not where it is mounted."""
+        sonars = self.sonars if mounts is None else list(mounts)
         if not all(math.isfinite(v) for v in pose):
             self.reset()
             return
         t_s = self._age_clock(t_s, pose)
-        # Forget by evidence (a beam looking through), by distance (out of reach),
-        # and by age: a spurious arc point no beam ever looks through again would
-        # otherwise block the chair for good. The age limit is the weak point:
-        # docs/safety.md says what it costs.
-        keep = self._times >= t_s - self.memory_s
-        if len(self._points) and all(math.isfinite(v) for v in pose):
-            keep &= np.hypot(self._points[:, 0] - pose[0], self._points[:, 1] - pose[1]) <= self.forget_beyond_m
-        self._points, self._times = self._points[keep], self._times[keep]
+        # Forget by distance (out of reach), by age (unconfirmed points, and confirmed ones
+        # far from the chair) and by evidence (a beam looking through).
+        if len(self._points):
+            dist = np.hypot(self._points[:, 0] - pose[0], self._points[:, 1] - pose[1])
+            keep = (self._times >= t_s - self.memory_s) | (self._confirmed & (dist <= self.hold_within_m))
+            self._keep(keep & (dist <= self.forget_beyond_m))
         if len(self._points):
             body = self._to_body(pose, self._points)
             seen_through = np.zeros(len(body), dtype=bool)
-            for mount, range_m in zip(self.sonars, ranges_m):
+            confirm = np.zeros(len(body), dtype=bool)
+            for mount, range_m in zip(sonars, ranges_m):
                 if range_m is not None and not math.isfinite(range_m):
                     continue
                 reach = (self.max_range_m * 2.0 if range_m is None else range_m) - self.clear_margin_m
                 dx, dy = body[:, 0] - mount.x, body[:, 1] - mount.y
                 rho = np.hypot(dx, dy)
-                bearing = np.abs(np.arctan2(np.sin(np.arctan2(dy, dx) - mount.theta), np.cos(np.arctan2(dy, dx) - mount.theta)))
-                seen_through |= (bearing <= 0.8 * mount.half_angle) & (rho < reach)
-            self._points, self._times = self._points[~seen_through], self._times[~seen_through]
+                off = np.abs(np.remainder(np.arctan2(dy, dx) - mount.theta + math.pi, math.tau) - math.pi)
+                sx, sy, sth = self._sensor_pose(pose, mount)
+                # A beam that hears nothing at a point clears it only when it looks at it from
+                # about where it was heard: a face that echoed back along one line of sight
+                # reflects a beam from far off that line away (specular), so silence from
+                # there is no evidence that the point is empty.
+                ox = self._points[:, 0] - self._origins[:, 0]
+                oy = self._points[:, 1] - self._origins[:, 1]
+                nx, ny = self._points[:, 0] - sx, self._points[:, 1] - sy
+                cos_view = (ox * nx + oy * ny) / np.maximum(np.hypot(ox, oy) * np.hypot(nx, ny), 1e-9)
+                similar = cos_view >= self._cos_same_view
+                seen_through |= (off <= 0.8 * mount.half_angle) & (rho < reach) & similar
+                if range_m is not None and range_m <= self.max_range_m:
+                    moved = (np.hypot(self._origins[:, 0] - sx, self._origins[:, 1] - sy) > self.new_view_m) | (
+                        np.abs(np.remainder(self._origins[:, 2] - sth + math.pi, math.tau) - math.pi)
+                        > self.new_view_rad)
+                    confirm |= (off <= mount.half_angle) & (np.abs(rho - range_m) <= self.confirm_m) & moved
+            self._confirmed = self._confirmed | (confirm & ~seen_through)
+            self._keep(~seen_through)
         skip = explained if explained is not None else [False] * len(self.sonars)
-        new = [echo_arc(m, r) for m, r, known in zip(self.sonars, ranges_m, skip)
+        new = [(i, m, echo_arc(m, r)) for i, (m, r, known) in enumerate(zip(sonars, ranges_m, skip))
                if r is not None and math.isfinite(r) and r <= self.max_range_m and not known]
         if new:
-            arcs = np.concatenate(new)
+            arcs = np.concatenate([arc for _, _, arc in new])
+            origins = np.concatenate([np.tile(self._sensor_pose(pose, m), (len(arc), 1)) for _, m, arc in new])
+            self._source = np.concatenate([self._source] + [np.full(len(arc), i) for i, _, arc in new])
             self._points = np.concatenate([self._points, self._to_world(pose, arcs)])
             self._times = np.concatenate([self._times, np.full(len(arcs), t_s)])
+            self._confirmed = np.concatenate([self._confirmed, np.zeros(len(arcs), dtype=bool)])
+            self._origins = np.concatenate([self._origins, origins])
             # A parked chair hears the same arcs every cycle: keep one point (the newest)
-            # per DEDUP_M cell, so the memory (and every check over it) stays bounded.
+            # per DEDUP_M cell, so the memory (and every check over it) stays bounded; the
+            # cell stays confirmed when any point merged into it was.
             keys = np.floor(self._points / DEDUP_M).astype(np.int64)
             flat = keys[:, 0] * 1_000_003 + keys[:, 1]
-            _, last = np.unique(flat[::-1], return_index=True)
-            keep_idx = np.sort(len(flat) - 1 - last)
-            self._points, self._times = self._points[keep_idx], self._times[keep_idx]
+            cells, last, inverse = np.unique(flat[::-1], return_index=True, return_inverse=True)
+            any_confirmed = np.zeros(len(cells), dtype=bool)
+            np.logical_or.at(any_confirmed, inverse, self._confirmed[::-1])
+            order = np.argsort(len(flat) - 1 - last)
+            keep_idx = (len(flat) - 1 - last)[order]
+            self._keep(keep_idx)
+            self._confirmed = any_confirmed[order]
 
     def points_body(self, pose: Sequence[float]) -> np.ndarray:
         """The remembered points in the body frame at `pose`."""
@@ -466,8 +547,11 @@ class EchoMemory:
         body = self.points_body(pose)
         if not len(body):
             return out
+        # only what these sensors heard: the paper's avoidance reads its own three sensors
+        # (a corner ranger's echo of a door jamb would turn the chair inside the door)
+        body = body[np.isin(self._source, list(sectors))]
         left, front, right = (self.sonars[i] for i in sectors)
-        ahead = body[:, 0] > front.x - 0.5  # points well behind the front do not steer it
+        ahead = body[:, 0] > front.x - AHEAD_SLACK_M  # points beside the chair do not steer it
         bearing = np.arctan2(body[:, 1] - front.y, body[:, 0] - front.x)
         for slot, mount, mask in (
             (0, left, ahead & (bearing > front_half_angle_rad)),

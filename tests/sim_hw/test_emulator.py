@@ -95,7 +95,7 @@ def test_time_never_runs_backwards() -> None:
 def test_the_pic_sweeps_while_nobody_talks() -> None:
     with running_emulator() as (emulator, _):
         emulator.advance_to(2.6)
-        assert emulator.pic.sweep_seq == int(2.6 / (4 * 0.065))
+        assert emulator.pic.sweep_seq == int(2.6 / (6 * 0.065))  # six SRF08 rangings of 65 ms each
 
 
 def test_from_scenario_builds_the_world_registers_and_serves(tmp_path: Path) -> None:
@@ -106,7 +106,7 @@ def test_from_scenario_builds_the_world_registers_and_serves(tmp_path: Path) -> 
         port = serial.serial_for_url("sim://pic?emulator=from-scenario", baudrate=19200, parity="E", timeout=0.1)
         port.write(bytes.fromhex("02 04 00 00 00 20 F1 E1"))
         reply = decode_response(port.read(69), expect=read_pic_inputs_request())
-        assert reply.values[3] == 4  # SENSOR_COUNT
+        assert reply.values[3] == 6  # SENSOR_COUNT: the shipped chair's six rangers
     with pytest.raises(serial.SerialException):
         serial.serial_for_url("sim://pic?emulator=from-scenario")
 

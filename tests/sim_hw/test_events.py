@@ -72,7 +72,7 @@ def test_board_silent_makes_the_link_time_out_for_its_duration(tmp_path: Path) -
         with pytest.raises(LinkTimeout):
             pic.read_inputs()
         emulator.advance_to(2.0)
-        assert pic.read_inputs().sensor_count == 4
+        assert pic.read_inputs().sensor_count == 6
     finally:
         emulator.close()
 

@@ -25,7 +25,7 @@ def chair() -> ChairSpec:
 def test_the_default_chair_keeps_its_numbers(chair: ChairSpec) -> None:
     assert chair.drive.track_m == 0.56
     assert chair.limits.max_wheel_speed_m_s == 0.25
-    assert [s.name for s in chair.sensors] == ["left", "front", "right", "rear"]
+    assert [s.name for s in chair.sensors] == ["left", "front", "right", "rear", "front-left", "front-right"]
     assert chair.footprint.length == 1.1 and chair.footprint.width == 0.65
 
 
@@ -165,7 +165,7 @@ BAD = [
     ("bad board", SCENARIO + event('kind = "unplug"\nboard = "motor"'), "events[0].board", "cb405"),
     ("joystick beyond 1", SCENARIO + event('kind = "joystick"\nx = 1.5\ny = 0.0'), "events[0].x", "less than or equal to 1"),
     ("out of order", SCENARIO + event('kind = "estop"', 5.0) + event('kind = "estop"', 2.0), "events[1].at", "time order"),
-    ("no such sensor", SCENARIO + event('kind = "sensor_dead"\nsensor = 4'), "events[0].sensor", "4 sensors"),
+    ("no such sensor", SCENARIO + event('kind = "sensor_dead"\nsensor = 6'), "events[0].sensor", "6 sensors"),
     ("negative sensor", SCENARIO + event('kind = "sensor_stuck"\nsensor = -1'), "events[0].sensor", "greater than or equal to 0"),
     ("error rate", SCENARIO + event('kind = "line_noise"\nboard = "pic"\nbyte_error_rate = 2.0'), "events[0].byte_error_rate", "less than"),
     ("circle radius", SCENARIO + '[[unmapped]]\nname = "p"\ncircle = { x = 1.0, y = 1.0, r = 0.0 }\n', "unmapped[0].circle.r", "greater than 0"),

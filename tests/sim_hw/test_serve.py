@@ -57,7 +57,7 @@ def test_serve_answers_a_real_master_over_ptys_and_removes_its_links(tmp_path: P
         with BoardLink(str(cb405_link), parity="N", clock=clock, timeout_s=0.5, name="cb405") as link:
             assert Cb405Client(link).identify().board_id == CB405_BOARD_ID
         with BoardLink(str(pic_link), parity="N", clock=clock, timeout_s=0.5, name="pic") as link:
-            assert PicClient(link).read_inputs().sensor_count == 4
+            assert PicClient(link).read_inputs().sensor_count == 6
             assert link.counters.timeouts == 0
     finally:
         process.send_signal(signal.SIGTERM)

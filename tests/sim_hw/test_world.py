@@ -36,8 +36,8 @@ def test_the_world_offers_both_plants(chair: ChairSpec) -> None:
     assert world.estop_pressed() is False
     assert world.motor_fault() is False
     assert isinstance(world.battery_mv(), int) and 24_000 <= world.battery_mv() <= 26_000
-    assert world.sensor_count == 4
-    assert all(world.sensor_ok(ch) for ch in range(4))
+    assert world.sensor_count == 6
+    assert all(world.sensor_ok(ch) for ch in range(6))
     assert world.sonar_range(3, 3.0) == pytest.approx(1.7, abs=0.05)  # the rear sonar, 1 cm noise
     assert world.sonar_range(1, 3.0) is None  # the end wall is 3.2 m ahead of the front sonar
 
@@ -61,7 +61,7 @@ def test_settable_state_is_what_the_boards_read(chair: ChairSpec) -> None:
     with pytest.raises(IndexError):
         world.set_sensor_dead(-1, True)  # not the last sensor by Python's negative index
     with pytest.raises(IndexError):
-        world.set_sensor_stuck(4, True)
+        world.set_sensor_stuck(6, True)
 
 
 def test_driving_moves_the_chair_and_counts_the_encoders(chair: ChairSpec) -> None:

@@ -44,3 +44,15 @@ def test_the_route_and_the_escape_take_exp1_past_the_carton(tmp_path: Path) -> N
     assert routed.outcome is not None and routed.outcome.result == "arrived", routed.summary()
     assert not routed.emulator.collided
     assert routed.emulator.min_clearance() > 0.0
+
+
+def test_exp1_seeds_that_once_collided_beside_the_carton_arrive_untouched(tmp_path: Path) -> None:
+    # seeds 108 and 115 collided while every remembered point aged: the chair dithered
+    # in an escape beside the carton for more than memory_s, forgot it, and swept its
+    # front-left corner over it turning towards the goal. The carton's confirmed points
+    # now stay while the chair is near them.
+    for seed in (108, 115):
+        run = _run(_exp1(tmp_path, seed))
+        assert not run.emulator.collided, run.summary()
+        assert run.outcome is not None and run.outcome.result == "arrived", run.summary()
+        assert run.emulator.min_clearance() > 0.0

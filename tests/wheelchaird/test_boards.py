@@ -101,4 +101,4 @@ def test_the_cycle_polls_both_boards_with_the_exposed_requests() -> None:
         raw = transact_all([(cb405.link, cb405.inputs_request()), (pic.link, pic.inputs_request())])
         motion, sonar = cb405.decode_inputs(raw[0]), pic.decode_inputs(raw[1])
         assert motion.board_id == CB405_BOARD_ID and sonar.board_id == PIC_BOARD_ID
-        assert sonar.sensor_count == 4 and sonar.sweep_seq >= 1
+        assert sonar.sensor_count == 6 and sonar.sweep_seq >= 1

@@ -16,7 +16,7 @@ CHAIR = ROOT / "config" / "chair.toml"
 
 def test_shipped_chair_loads() -> None:
     chair = load_chair(CHAIR)
-    assert [s.name for s in chair.sensors] == ["left", "front", "right", "rear"]
+    assert [s.name for s in chair.sensors] == ["left", "front", "right", "rear", "front-left", "front-right"]
     assert chair.drive.track_m == 0.56
     assert chair.counts_per_m == pytest.approx(4096 / (2 * math.pi * 0.15875))
     assert chair.sensor_index("front") == 1

@@ -9,7 +9,15 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from wheelchaird.governor import Footprint, Governor, GovernorSettings, SonarMount, SweptRegion, echo_arc
+from wheelchaird.governor import (
+    Footprint,
+    Governor,
+    GovernorResult,
+    GovernorSettings,
+    SonarMount,
+    SweptRegion,
+    echo_arc,
+)
 
 FOOTPRINT = Footprint(length=1.1, width=0.65, axle_to_back=0.3)
 TRACK = 0.56
@@ -286,3 +294,98 @@ def test_a_parked_chair_hearing_the_same_echo_keeps_a_bounded_memory() -> None:
     for k in range(1, 200):
         memory.update(float(k), (0.0, 0.0, 0.0), [0.6, 0.9, None, None])
     assert 0 < len(memory) <= once  # the same arcs are not stored 200 times
+
+
+def _reading(mount, pose, pole) -> float | None:
+    """What `mount` at the chair's `pose` hears of a thin pole: its distance, if inside the beam."""
+    x, y, th = pose
+    c, s = math.cos(th), math.sin(th)
+    sx, sy = x + c * mount.x - s * mount.y, y + s * mount.x + c * mount.y
+    off = math.remainder(math.atan2(pole[1] - sy, pole[0] - sx) - th - mount.theta, math.tau)
+    return math.hypot(pole[0] - sx, pole[1] - sy) if abs(off) <= mount.half_angle else None
+
+
+def test_a_point_two_views_agree_on_is_confirmed_and_the_arcs_spread_is_not() -> None:
+    from wheelchaird.governor import EchoMemory
+
+    memory = EchoMemory(SONARS)
+    pole = (2.0, 0.0)
+    # heard ahead from the origin, then from 0.6 m to the left, turned towards it
+    for t, pose in enumerate([(0.0, 0.0, 0.0), (0.0, 0.6, -0.3)]):
+        ranges = [_reading(m, pose, pole) for m in SONARS]
+        assert ranges[1] is not None
+        memory.update(float(t), pose, ranges)
+    world = memory.points_body((0.0, 0.0, 0.0))  # the odometry frame is the world here
+    confirmed = memory.confirmed
+    assert confirmed.any() and not confirmed.all()
+    gap = np.hypot(world[:, 0] - pole[0], world[:, 1] - pole[1])
+    assert confirmed[np.argmin(gap)]  # the arc point at the pole is confirmed
+    assert np.all(gap[confirmed] < 0.35)
+    # the first arc's end on the far side from the second view is not
+    first_arc_end = np.argmax(world[:, 1])
+    assert not confirmed[first_arc_end]
+
+
+def test_the_same_view_again_confirms_nothing() -> None:
+    from wheelchaird.governor import EchoMemory
+
+    memory = EchoMemory(SONARS)
+    for k in range(5):  # a parked chair hears the same echo: no second view
+        memory.update(float(k), (0.0, 0.0, 0.0), [None, 0.9, None, None])
+    assert len(memory) > 0 and not memory.confirmed.any()
+
+
+def test_a_confirmed_obstacle_beside_the_chair_is_never_forgotten_by_age() -> None:
+    # paper-exp1 seed 108: the carton was heard as the chair passed it, then lay
+    # beside the chair, where no beam looks, while the chair manoeuvred for longer
+    # than memory_s; it must still be there when the chair turns towards it
+    from wheelchaird.governor import EchoMemory
+
+    memory = EchoMemory(SONARS, memory_s=30.0)
+    pole = (0.3, 1.0)
+    for t, x in enumerate((-0.85, -0.7)):  # the left beam hears it twice, 0.15 m apart
+        ranges = [_reading(m, (x, 0.0, 0.0), pole) for m in SONARS]
+        assert ranges[0] is not None
+        memory.update(float(t), (x, 0.0, 0.0), ranges)
+    confirmed = int(memory.confirmed.sum())
+    assert confirmed > 0
+    # then 100 s of wiggling on the spot beside it: the age clock runs, no beam looks there
+    for k in range(100):
+        pose = (0.0, 0.0, 0.02 * (-1) ** k)
+        ranges = [_reading(m, pose, pole) for m in SONARS]
+        assert ranges == [None, None, None, None]
+        memory.update(2.0 + k, pose, ranges)
+    assert int(memory.confirmed.sum()) == confirmed
+    assert len(memory) == confirmed  # the arcs' unconfirmed spread has aged out
+    # beyond hold_within_m the confirmed points age like any other
+    memory.update(200.0, (2.5, 0.0, 0.0), [None, None, None, None])
+    memory.update(240.0, (2.6, 0.0, 0.0), [None, None, None, None])
+    assert len(memory) == 0
+
+
+def test_an_echo_the_map_explains_is_checked_as_the_mapped_surface_not_as_its_whole_arc() -> None:
+    # a corner ranger (front-left, looking 0.35 rad out) hears a door jamb 0.5 m away, well
+    # outside the chair's side; its echo's arc spreads across the whole beam, into the corridor
+    corner = SonarMount(0.80, 0.30, 0.35, 0.26)
+    g = Governor(GovernorSettings(), FOOTPRINT, TRACK, SONARS + [corner])
+    jamb = np.array([[corner.x + 0.5 * math.cos(0.6), corner.y + 0.5 * math.sin(0.6)]])
+    assert jamb[0, 1] > FOOTPRINT.width / 2 + 0.2
+    ranges = FAR + [0.5]
+    assert g.apply(0.2, 0.2, ranges, jamb).left_m_s < 0.2  # the arc slows the chair down
+    g.reset()
+    # the map explains it: the jamb itself (among the wall points) is what is checked
+    assert g.apply(0.2, 0.2, ranges, jamb, explained=[False] * 4 + [True]) == GovernorResult(0.2, 0.2)
+    g.reset()
+    assert g.apply(0.2, 0.2, ranges, jamb, explained=[False] * 5).left_m_s < 0.2
+
+
+def test_an_echo_is_drawn_from_where_its_sensor_fired() -> None:
+    # the front sensor heard something 0.4 m ahead, but fired from 0.9 m to the chair's
+    # left of where it is now: the echo lies off to the left, clear of the corridor
+    g = governor()
+    front = SONARS[1]
+    moved = [SONARS[0], SonarMount(front.x, 0.9, 0.0, front.half_angle), SONARS[2], SONARS[3]]
+    ranges = [None, 0.4, None, None]
+    assert g.apply(0.15, 0.15, ranges).left_m_s < 0.15  # slowed for it
+    g.reset()
+    assert g.apply(0.15, 0.15, ranges, mounts=moved) == GovernorResult(0.15, 0.15)

@@ -1,0 +1,79 @@
+"""The known map as points for the safety checks: walls near a pose, and the echoes the map explains.
+
+The governor checks the footprint's swept region against the map's walls and
+polygon edges sampled every `step_m` (world frame, placed at the EKF pose),
+because a door jamb beside the chair is a wall end that no beam sees. The
+echo memory need not remember an echo the map already explains: its arc
+(most of which is empty air) would otherwise fill a 0.9 m door for a chair
+0.65 m wide. An echo is explained when the nearest mapped point inside the
+beam, seen from the sensor at the estimated pose, lies within `tolerance_m`
+of the range read. Nearest point, not the nearest wall's perpendicular: a
+jamb, a corner or a wall end echoes from any angle, and the EKF (which uses
+only clean perpendicular echoes off long walls) skips exactly those.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from wheelchaird.governor import SonarMount
+
+
+def sample_walls(segments: np.ndarray, step_m: float) -> np.ndarray:
+    """Points every `step_m` along every wall and polygon edge of the map (world frame)."""
+    out = []
+    for x1, y1, x2, y2 in np.asarray(segments, dtype=float).reshape(-1, 4):
+        n = max(1, int(math.ceil(math.hypot(x2 - x1, y2 - y1) / step_m)))
+        u = np.linspace(0.0, 1.0, n + 1)
+        out.append(np.stack([x1 + u * (x2 - x1), y1 + u * (y2 - y1)], axis=-1))
+    return np.concatenate(out) if out else np.zeros((0, 2))
+
+
+def to_body(pose: Sequence[float], world: np.ndarray) -> np.ndarray:
+    """World points in the body frame of `pose` (x forward, y left)."""
+    x, y, th = (float(v) for v in pose)
+    c, s = math.cos(th), math.sin(th)
+    dx, dy = world[:, 0] - x, world[:, 1] - y
+    return np.stack([c * dx + s * dy, -s * dx + c * dy], axis=-1)
+
+
+class MapWalls:
+    """The map's sampled wall points, and the two questions the cycle asks of them."""
+
+    def __init__(self, segments: np.ndarray, step_m: float = 0.02) -> None:
+        self.points = sample_walls(segments, step_m)
+
+    def near(self, pose: Sequence[float], radius_m: float = 2.0) -> np.ndarray:
+        """The wall points within `radius_m` of the pose, in its body frame."""
+        pts = self.points
+        if not len(pts):
+            return np.zeros((0, 2))
+        near = np.hypot(pts[:, 0] - pose[0], pts[:, 1] - pose[1]) < radius_m
+        return to_body(pose, pts[near])
+
+    def explains(self, body_walls: np.ndarray, sonars: Sequence[SonarMount],
+                 ranges_m: Sequence[float | None], tolerance_m: float, widen_rad: float = 0.1) -> list[bool]:
+        """For each reading: whether the nearest mapped point inside its beam (`body_walls`,
+        the output of `near`) lies within `tolerance_m` of the range read, in the beam as
+        mounted or in the beam widened by `widen_rad` (a jamb at the beam's edge falls just
+        outside it at an estimated pose a few centimetres off). Nearest, in both: an
+        obstacle standing nearer than the map's surface is never explained by it."""
+        out = []
+        for mount, r in zip(sonars, ranges_m):
+            if r is None or not math.isfinite(r) or not len(body_walls):
+                out.append(False)
+                continue
+            dx, dy = body_walls[:, 0] - mount.x, body_walls[:, 1] - mount.y
+            off = np.abs(np.remainder(np.arctan2(dy, dx) - mount.theta + math.pi, math.tau) - math.pi)
+            rho = np.hypot(dx, dy)
+            ok = False
+            for half in (mount.half_angle, mount.half_angle + widen_rad):
+                inside = off <= half
+                if inside.any() and abs(float(rho[inside].min()) - r) <= tolerance_m:
+                    ok = True
+                    break
+            out.append(ok)
+        return out
