@@ -13,14 +13,12 @@ watchdog (it is in AUTO only while driving, WATCHDOG_MS <= 1.5 periods).
 
 Beyond the paper's reactive loop (docs/navigation.md section 11, docs/safety.md):
 with `[route] enabled` the seeker steers along a route on the map round the
-remembered echoes (wheelchaird/route.py); with `[route] escape` a chair whose
-every command the governor refused for ESCAPE_AFTER cycles tries a slow turn or
-reversal, each checked by the same governor.
+remembered echoes (wheelchaird/route.py); with `[route] escape` a parked chair
+tries governor-checked slow motions (wheelchaird/escape.py).
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import queue
 import threading
@@ -40,21 +38,35 @@ from firmware_protocol.registers import (
     range_m,
 )
 from wheelchaird.boards import BoardIdentity, Cb405Client, PicClient
-from wheelchaird.chairconfig import ChairConfig, load_chair
+from wheelchaird.chairconfig import load_chair
 from wheelchaird.clock import Clock
 from wheelchaird.config import DaemonConfig
 from wheelchaird.controllers import AvoidController, SeekController, goal_polar
 from wheelchaird.cycle import CycleTimer, wait_until
-from wheelchaird.ekf import Ekf
 from wheelchaird.errors import ConfigError
-from wheelchaird.governor import EchoMemory, Footprint, Governor, GovernorSettings, SonarMount
-from wheelchaird.mapwalls import MapWalls
-from wheelchaird.sonar_age import fired_from, to_present
+from wheelchaird.escape import Escape
+from wheelchaird.governor import (
+    EchoMemory,
+    Footprint,
+    Governor,
+    GovernorSettings,
+    SonarMount,
+)
 from wheelchaird.link import BoardLink, LinkError, transact_all
-from wheelchaird.mapfile import MapModel, load_map
-from wheelchaird.modes import DRIVING, FaultMonitor, FaultSettings, ModeMachine, Observation
+from wheelchaird.localiser import Localiser
+from wheelchaird.mapfile import load_map
+from wheelchaird.mapwalls import MapWalls
+from wheelchaird.modes import (
+    DRIVING,
+    FaultMonitor,
+    FaultSettings,
+    ModeMachine,
+    Observation,
+)
 from wheelchaird.odometry import Odometry
+from wheelchaird.record import CycleRecord
 from wheelchaird.route import RouteFollower, RoutePlanner
+from wheelchaird.sonar_age import fired_from, to_present
 from wheelchaird.switch import HysteresisSwitch
 
 log = structlog.get_logger(module="wheelchaird.daemon")
@@ -74,10 +86,6 @@ WALL_SAMPLE_M = 0.02
 # Walls this near the chair may explain an echo the memory would keep (the sensors sit
 # up to 0.8 m ahead of the axle, and the memory keeps echoes up to 1.5 m).
 EXPLAIN_RADIUS_M = 2.5
-# A chair whose every command the governor refused this many cycles in a row tries a
-# governor-checked escape (slow turn on the spot or reversal) at this wheel speed (m/s).
-ESCAPE_AFTER = 3
-ESCAPE_SPEED_M_S = 0.1
 
 
 class StartError(RuntimeError):
@@ -106,67 +114,6 @@ class Request:
     args: dict[str, Any]
     reply: dict[str, Any] | None = None
     done: threading.Event = field(default_factory=threading.Event)
-
-
-class Localiser:
-    """The EKF (wheelchaird.ekf, eq. 7-18) behind the three calls the cycle makes."""
-
-    def __init__(self, config: DaemonConfig, chair: ChairConfig, building: MapModel) -> None:
-        self.p0 = np.diag(config.ekf.p0)
-        self.ekf = Ekf(config.ekf, chair, building)
-
-    def reset(self, pose: Pose) -> None:
-        self.ekf.reset(pose, self.p0)
-
-    def predict(self, v_left_m_s: float, v_right_m_s: float, dt_s: float) -> None:
-        self.ekf.predict(v_left_m_s, v_right_m_s, dt_s)
-
-    def update(self, ranges_m: list[float | None]) -> Any:
-        return self.ekf.update_ranges(ranges_m)
-
-    @property
-    def pose(self) -> np.ndarray:
-        return self.ekf.pose
-
-    @property
-    def cov(self) -> np.ndarray:
-        return self.ekf.cov
-
-
-@dataclass
-class CycleRecord:
-    """What one cycle did (also the telemetry record, see `telemetry()`)."""
-
-    k: int
-    t: float
-    mode: str
-    reason: str | None
-    pose: list[float] | None
-    cov: list[list[float]] | None
-    odom: list[float] | None
-    truth: list[float] | None
-    ranges: list[float | None]
-    wheel: list[float]
-    cmd: list[float] | None
-    goal: list[float] | None
-    compute_ms: float
-    latency_ms: float | None
-    governor: str | None = None
-
-    def telemetry(self) -> dict[str, Any]:
-        record: dict[str, Any] = {
-            "k": self.k, "t": self.t, "mode": self.mode, "pose": self.pose, "cov": self.cov,
-            "odom": self.odom, "ranges": self.ranges, "wheel": self.wheel,
-            "cmd": self.cmd, "goal": self.goal,
-            "compute_ms": self.compute_ms, "latency_ms": self.latency_ms,
-        }
-        if self.truth is not None:
-            record["truth"] = self.truth
-        if self.reason:
-            record["reason"] = self.reason
-        if self.governor:
-            record["governor"] = self.governor
-        return record
 
 
 class Daemon:
@@ -220,9 +167,7 @@ class Daemon:
         self.memory = EchoMemory(self.governor.sonars)
         self.walls = MapWalls(self.building.segments(), WALL_SAMPLE_M)
         self.router: RouteFollower | None = None
-        self._escape_side = 0.0
-        self._escape_pick: int | None = None
-        self._refused_cycles = 0
+        self.escape = Escape(self.governor, enabled=config.route.escape)
         if config.route.enabled:
             polygons = [np.asarray(p.points, dtype=float) for p in self.building.polygons]
             self.router = RouteFollower(RoutePlanner(self.building.segments(), polygons, config.route))
@@ -677,9 +622,7 @@ class Daemon:
         explained: list[bool] | None = None
         if self.pose_known and pic_in is not None:
             self.localiser.update(list(present))
-            cov = self.localiser.cov
-            sure = math.sqrt(max(0.0, float(cov[0, 0] + cov[1, 1]))) <= MAP_EXPLAINS_SD_M
-            if sure:
+            if self._sure():
                 # an echo where the map has a surface (a wall, a jamb, a corner): the wall
                 # check covers it, and its arc (most of which is empty) need not be remembered
                 walls = self.walls.near(self.localiser.pose, EXPLAIN_RADIUS_M)
@@ -748,7 +691,9 @@ class Daemon:
                 known.append(self.walls.near(pose))
             points = np.concatenate(known)
             result = self.governor.apply(wish[0], wish[1], ranges, points, explained, fired)
-            result = self._escape(result, ranges, points, seek_phi, explained, fired)
+            result, escaped = self.escape.apply(result, ranges, points, seek_phi, self._sure(), explained, fired)
+            if escaped and self.router is not None:
+                self.router.reset()
             command = (result.left_m_s, result.right_m_s)
             governed = result.reason
             if result.reason is not None and result.reason.startswith("non-finite"):
@@ -782,53 +727,12 @@ class Daemon:
             self.notifier.watchdog()
         return rec
 
-    def _escape(self, result: Any, ranges: list[float | None], points: np.ndarray, phi: float,
-                explained: list[bool] | None = None, fired: list[SonarMount] | None = None) -> Any:
-        """A parked chair's way out: after `ESCAPE_AFTER` cycles in which the governor refused
-        the controller's command, a slow turn on the spot (towards the route first) or a slow
-        reversal, each checked by the same governor against the live echoes, the remembered
-        ones and the map's walls with the swept footprint. The first it lets through (possibly
-        slowed) is sent; when it refuses them all, the chair stays stopped."""
-        refused = result.stopped and result.reason is not None and result.reason.startswith("obstacle")
-        if not refused:
-            self._refused_cycles = 0
-            self._escape_side = 0.0
-            self._escape_pick = None
-            return result
-        self._refused_cycles += 1
-        if self._refused_cycles < ESCAPE_AFTER or not self.config.route.escape:
-            return result
-        # The walls the governor checks the chair's blind sides against are placed by the
-        # EKF pose: no escape unless the estimate is sure (as for the echoes the map explains).
+    def _sure(self) -> bool:
+        """Whether the estimate is sure enough to place the map's walls by (position SD)."""
+        if not self.pose_known:
+            return False
         cov = self.localiser.cov
-        if not (self.pose_known and math.sqrt(max(0.0, float(cov[0, 0] + cov[1, 1]))) <= MAP_EXPLAINS_SD_M):
-            return result
-        v = ESCAPE_SPEED_M_S
-        # one way round for the whole episode (towards the route at its start): no dithering
-        if self._escape_side == 0.0:
-            self._escape_side = 1.0 if phi >= 0.0 else -1.0
-        side = self._escape_side
-        # The turn towards the route, a straight creep forward (the motion the beams cover
-        # best), the other turn, then reversals. The motion that got through last time is
-        # tried first: alternating between two turns that each get a little way would dither
-        # on the spot for ever.
-        moves = [(-side * v, side * v), (0.5 * v, 0.5 * v), (side * v, -side * v), (-v, -v),
-                 (-v, -0.5 * v), (-0.5 * v, -v)]
-        order = list(range(len(moves)))
-        if self._escape_pick is not None:
-            order.remove(self._escape_pick)
-            order.insert(0, self._escape_pick)
-        for pick in order:
-            left, right = moves[pick]
-            tried = self.governor.apply(left, right, ranges, points, explained, fired)
-            if not tried.stopped:
-                self._escape_pick = pick
-                log.info("escape", left_m_s=tried.left_m_s, right_m_s=tried.right_m_s,
-                         after_cycles=self._refused_cycles)
-                if self.router is not None:
-                    self.router.reset()
-                return dataclasses.replace(tried, reason=f"escape after {self._refused_cycles} refused cycles")
-        return result
+        return math.sqrt(max(0.0, float(cov[0, 0] + cov[1, 1]))) <= MAP_EXPLAINS_SD_M
 
     def _record(self, k: int, t: float, pose: Any, cov: Any, compute_ms: float) -> CycleRecord:
         goal = self.modes.goal

@@ -1,0 +1,42 @@
+"""What one control cycle did: the daemon's record of it, which is also its telemetry line."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+
+@dataclass
+class CycleRecord:
+    """What one cycle did (also the telemetry record, see `telemetry()`)."""
+
+    k: int
+    t: float
+    mode: str
+    reason: str | None
+    pose: list[float] | None
+    cov: list[list[float]] | None
+    odom: list[float] | None
+    truth: list[float] | None
+    ranges: list[float | None]
+    wheel: list[float]
+    cmd: list[float] | None
+    goal: list[float] | None
+    compute_ms: float
+    latency_ms: float | None
+    governor: str | None = None
+
+    def telemetry(self) -> dict[str, Any]:
+        record: dict[str, Any] = {
+            "k": self.k, "t": self.t, "mode": self.mode, "pose": self.pose, "cov": self.cov,
+            "odom": self.odom, "ranges": self.ranges, "wheel": self.wheel,
+            "cmd": self.cmd, "goal": self.goal,
+            "compute_ms": self.compute_ms, "latency_ms": self.latency_ms,
+        }
+        if self.truth is not None:
+            record["truth"] = self.truth
+        if self.reason:
+            record["reason"] = self.reason
+        if self.governor:
+            record["governor"] = self.governor
+        return record
