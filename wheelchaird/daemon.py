@@ -214,6 +214,8 @@ class Daemon:
         return BoardLink(
             b.port, baudrate=b.baudrate, parity=b.parity, clock=self.clock,
             timeout_s=b.timeout_s, retries=b.retries, name=name,
+            # the link calls itself lost when the daemon faults the board, not a transaction later
+            lost_after=self.config.faults.max_consecutive_failures,
         )
 
     def start(self) -> None:

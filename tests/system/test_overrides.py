@@ -84,6 +84,7 @@ duration = 3.0
         second = cycles(run, 1)[-1]
         assert second.mode == "fault" and "pic" in (second.reason or "")
         assert run.emulator.cb405.mode == Mode.STOP
+        assert run.daemon.status()["boards"]["pic"]["health"] == "lost"  # as the fault says
         # the board comes back at t = 7.6: the daemon re-checks it, but stays in fault
         records = cycles(run, 6)
         assert all(r.mode == "fault" for r in records)
