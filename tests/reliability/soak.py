@@ -186,6 +186,12 @@ def soak(hours: float, seed: int = 1, progress: Callable[[str], None] | None = N
             spec = _random_fault(rng, t, sensors)
             specs.append(spec)
             must, allowance = _allowance(spec["kind"], max_failures)
+            if spec["kind"] == "line_noise":
+                # Noise has no sharp start: the link degrades when a transaction fails all its
+                # retries, a matter of chance at a few % of bytes garbled. Noticed at any time
+                # while it lasts is in time (the checks that matter for noise are that no wrong
+                # command is applied and that a cycle without data commands zero).
+                allowance = max(allowance, int(math.ceil(float(spec.get("duration", 0.0)) / period)))
             if spec["kind"] in ("board_silent", "unplug") and float(spec["duration"]) < (max_failures + 1) * period:
                 must = False  # may span fewer than N polls: one degraded (zero) cycle is the answer then
             end = t + float(spec.get("duration", 0.0))
