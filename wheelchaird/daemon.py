@@ -83,6 +83,8 @@ MAP_EXPLAINS_M = 0.10
 MAP_EXPLAINS_SD_M = 0.15
 # Spacing of the map's wall points the governor checks (m): below the lateral margin.
 WALL_SAMPLE_M = 0.02
+# The fault of a chair whose estimate the map keeps contradicting (Localiser.suspect).
+LOST_FAULT = "localisation lost: most sonar readings disagree with the map at the estimate"
 # Walls this near the chair may explain an echo the memory would keep (the sensors sit
 # up to 0.8 m ahead of the axle, and the memory keeps echoes up to 1.5 m).
 EXPLAIN_RADIUS_M = 2.5
@@ -168,6 +170,8 @@ class Daemon:
         self.walls = MapWalls(self.building.segments(), WALL_SAMPLE_M)
         self.router: RouteFollower | None = None
         self.escape = Escape(self.governor, enabled=config.route.escape)
+        self._was_suspect = False
+        self._sure_now = False
         if config.route.enabled:
             polygons = [np.asarray(p.points, dtype=float) for p in self.building.polygons]
             self.router = RouteFollower(RoutePlanner(self.building.segments(), polygons, config.route))
@@ -452,6 +456,8 @@ class Daemon:
         status = cb_in.status if cb_in is not None else Cb405Status(0)
         if not self.pose_known:
             faults.append("no pose")
+        elif self.localiser.suspect:
+            faults.append(LOST_FAULT + " (tell the chair where it stands: pose X Y THETA)")
         return Observation(
             cb405_read=cb_in is not None,
             manual_active=bool(status & Cb405Status.MANUAL_ACTIVE),
@@ -624,7 +630,9 @@ class Daemon:
         explained: list[bool] | None = None
         if self.pose_known and pic_in is not None:
             self.localiser.update(list(present))
-            if self._sure():
+        self._sure_now = self._sure()
+        if self.pose_known and pic_in is not None:
+            if self._sure_now:
                 # an echo where the map has a surface (a wall, a jamb, a corner): the wall
                 # check covers it, and its arc (most of which is empty) need not be remembered
                 walls = self.walls.near(self.localiser.pose, EXPLAIN_RADIUS_M)
@@ -632,6 +640,8 @@ class Daemon:
         odom_now = tuple(float(v) for v in self.odometry.pose)
         if pic_in is not None:
             self.memory.update(self.clock.now(), odom_now, ranges, explained, fired)
+        if self.modes.driving and self.pose_known and self.localiser.suspect:
+            faults.append(LOST_FAULT)  # the goal and the map's walls are placed by a wrong pose
         pose = self.localiser.pose if self.pose_known else None
         cov = self.localiser.cov if self.pose_known else None
         if pose is not None and not (np.all(np.isfinite(pose)) and cov is not None and np.all(np.isfinite(cov))):
@@ -693,7 +703,7 @@ class Daemon:
                 known.append(self.walls.near(pose))
             points = np.concatenate(known)
             result = self.governor.apply(wish[0], wish[1], ranges, points, explained, fired)
-            result, escaped = self.escape.apply(result, ranges, points, seek_phi, self._sure(), explained, fired)
+            result, escaped = self.escape.apply(result, ranges, points, seek_phi, self._sure_now, explained, fired)
             if escaped and self.router is not None:
                 self.router.reset()
             command = (result.left_m_s, result.right_m_s)
@@ -730,11 +740,20 @@ class Daemon:
         return rec
 
     def _sure(self) -> bool:
-        """Whether the estimate is sure enough to place the map's walls by (position SD)."""
+        """Whether the estimate is sure enough to place the map's walls by: its position SD is
+        small and the map has not kept disagreeing with the sonars (`Localiser.suspect`)."""
         if not self.pose_known:
             return False
         cov = self.localiser.cov
-        return math.sqrt(max(0.0, float(cov[0, 0] + cov[1, 1]))) <= MAP_EXPLAINS_SD_M
+        small = math.sqrt(max(0.0, float(cov[0, 0] + cov[1, 1]))) <= MAP_EXPLAINS_SD_M
+        suspect = self.localiser.suspect
+        if suspect != self._was_suspect:
+            self._was_suspect = suspect
+            if suspect:
+                log.warning("localisation_suspect", reason="most sonar rows disagree with the map at the estimate")
+            else:
+                log.info("localisation_consistent")
+        return small and not suspect
 
     def _record(self, k: int, t: float, pose: Any, cov: Any, compute_ms: float) -> CycleRecord:
         goal = self.modes.goal
@@ -760,6 +779,7 @@ class Daemon:
             if client is not None:
                 boards[name] = {**client.link.summary(), "failures_in_a_row": self.monitor.failures[name]}
         snap["boards"] = boards
+        snap["localisation"] = "suspect" if self._was_suspect else ("sure" if self._sure_now else "unsure")
         if self.timer is not None:
             snap["overruns"] = self.timer.stats.overruns
         with self._lock:

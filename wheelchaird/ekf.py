@@ -37,7 +37,7 @@ __all__ = [
     "plane_of_segment",
 ]
 
-Outcome = Literal["used", "gate", "ambiguous", "glancing", "endpoint", "no_surface", "no_echo", "invalid"]
+Outcome = Literal["used", "gate", "far", "ambiguous", "glancing", "endpoint", "no_surface", "no_echo", "invalid"]
 
 
 # Added to the range of a segment a sensor cannot see: any real range is far below.
@@ -542,7 +542,7 @@ class Ekf:
                 # at the edge of its range a sonar's cone is widest and its echo weakest: with a
                 # wide covariance such a reading of another wall passed the gate and carried the
                 # estimate 2 m away in one cycle (the soak, seed 2, t = 225 s)
-                outcomes.append("gate")
+                outcomes.append("far")
                 nis.append(None)
                 continue
             # Re-linearise at the current (sequentially updated) state.

@@ -79,6 +79,7 @@ class SoakReport:
     travelled_m: float = 0.0  # the chair's true path length
     resumes: int = 0
     resumes_refused: int = 0
+    relocalised: int = 0  # holds for a lost estimate, answered with the true pose and a resume
     cycle_errors: int = 0  # cycles that raised inside the daemon (it faults and carries on)
     crashed: str | None = None
     rss_mb_start: float = math.nan  # after the first simulated 10 minutes (warm)
@@ -103,6 +104,7 @@ class SoakReport:
             f"wrong commands applied      {self.wrong_commands_applied} (of {self.commands_applied} applied)",
             f"collisions                  {self.collisions}",
             f"goals / arrivals / given up {self.goals} / {self.arrivals} / {self.goals_abandoned}; travelled {self.travelled_m:.0f} m; resumes {self.resumes} (refused {self.resumes_refused})",
+            f"localisation lost, re-posed  {self.relocalised}",
             f"cycle errors / crash        {self.cycle_errors} / {self.crashed or 'none'}",
             f"RSS MB start/end            {self.rss_mb_start:.1f} / {self.rss_mb_end:.1f}",
             f"RSS MB peak 1st/last hour   {self.rss_mb_peak_first_hour:.1f} / {self.rss_mb_peak_last_hour:.1f}",
@@ -284,6 +286,15 @@ def soak(hours: float, seed: int = 1, progress: Callable[[str], None] | None = N
                             active.answered = latency <= active.allowance and (step.cmd is None or not any(step.cmd))
                             if not active.answered:
                                 active.problems.append(f"detected {latency} cycles late or commanded {step.cmd}")
+                        elif active is None and (step.reason or "").startswith("localisation lost"):
+                            # the daemon found its own estimate contradicted by the map and stopped:
+                            # a caregiver tells it where it stands, and resumes
+                            x, y, theta = step.truth
+                            if s.control("pose", x=x, y=y, theta=theta).get("ok") and s.control("resume").get("ok"):
+                                report.relocalised += 1
+                                held_since_k, held_pose = None, None
+                            else:
+                                report.problems.append(f"t = {step.t:.1f}: a lost estimate could not be re-posed")
                         elif active is None:
                             report.holds_without_fault += 1
                             report.problems.append(f"t = {step.t:.1f}: {step.mode} ({step.reason}) with no fault injected; "
@@ -314,6 +325,11 @@ def soak(hours: float, seed: int = 1, progress: Callable[[str], None] | None = N
                             if step.health.get(board) != "ok" or daemon.monitor.failures[board]:
                                 active.problems.append(f"{board} not healthy at resume: {step.health}")
                         reply = s.control("resume")
+                        if not reply.get("ok") and "localisation lost" in str(reply.get("error", "")):
+                            x, y, theta = step.truth  # lost its pose during the fault: re-posed first
+                            if s.control("pose", x=x, y=y, theta=theta).get("ok"):
+                                report.relocalised += 1
+                                reply = s.control("resume")
                         if reply.get("ok"):
                             report.resumes += 1
                             held_since_k, held_pose, active = None, None, None

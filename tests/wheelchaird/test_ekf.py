@@ -399,7 +399,7 @@ def test_a_reading_at_the_edge_of_the_sonars_range_is_not_used() -> None:
     ekf.reset((3.0, 2.0, 0.0), np.diag([1.0, 1.0, 0.05]))
     far = [None, 2.95] + [None] * (len(CHAIR.sensors) - 2)
     rep = ekf.update_ranges(far)
-    assert rep.outcomes[1] == "gate" and rep.nis[1] is None
+    assert rep.outcomes[1] == "far" and rep.nis[1] is None
     np.testing.assert_array_equal(ekf.pose, [3.0, 2.0, 0.0])
     ekf = Ekf(EkfParams(max_used_range_m=3.0), CHAIR, ROOM)
     ekf.reset((3.0, 2.0, 0.0), np.diag([1.0, 1.0, 0.05]))
