@@ -234,7 +234,7 @@ class RoutePlanner:
                 if g2 < cost.get(nxt, math.inf):
                     cost[nxt] = g2
                     parent[nxt] = node
-                    heapq.heappush(heap, (g2 + HEURISTIC_WEIGHT * math.hypot(x2 - gx, y2 - gy), g2, nxt))
+                    heapq.heappush(heap, (g2 + math.hypot(x2 - gx, y2 - gy), g2, nxt))
         if not found:
             return None
         cells = [goal_i]
@@ -268,20 +268,10 @@ class RoutePlanner:
         return pts[kept]
 
 
-# The planner's heuristic (straight-line cells to the goal) is weighted by this: a route at most
-# this much costlier than the best, found after far fewer cells (weighted A*; 1 is plain A*).
-HEURISTIC_WEIGHT = 1.5
-
-# A route no remembered echo comes near is planned again only after this many replan periods
-# (a shorter way may have opened up); one that an echo comes near, every period.
-STALE_AFTER = 6
-
-
 class RouteFollower:
     """The daemon's use of the planner: keeps a route to the goal, plans again every
-    `replan_every` cycles while a remembered echo lies near it (with the echoes as
-    obstacles), every STALE_AFTER times that otherwise, and whenever the chair is off it,
-    and says where the seeker should steer."""
+    `replan_every` cycles (with the remembered echoes as obstacles) or when the chair
+    is off it, and says where the seeker should steer."""
 
     def __init__(self, planner: RoutePlanner) -> None:
         self.planner = planner
@@ -296,25 +286,6 @@ class RouteFollower:
         self.goal = None
         self._age = 0
 
-    def _obstacles_near_route(self, obstacles: np.ndarray | None) -> bool:
-        """Whether a remembered point lies within `prefer_m` of the route (where it could change
-        the plan): a route no echo comes near is kept, and planned again only when stale."""
-        if self.route is None or obstacles is None or not len(obstacles):
-            return False
-        pts = self.route.points
-        seg = np.diff(pts, axis=0)
-        n = np.maximum(np.ceil(np.hypot(seg[:, 0], seg[:, 1]) / self.settings.cell_m).astype(int), 1)
-        samples = np.concatenate([pts[i] + np.linspace(0.0, 1.0, k, endpoint=False)[:, None] * seg[i]
-                                  for i, k in enumerate(n)] + [pts[-1:]])
-        reach = self.settings.prefer_m + self.settings.obstacle_radius_m + self.settings.cell_m
-        obs = np.asarray(obstacles, dtype=float).reshape(-1, 2)
-        for k in range(0, len(samples), 256):
-            chunk = samples[k:k + 256]
-            d = np.hypot(chunk[:, None, 0] - obs[None, :, 0], chunk[:, None, 1] - obs[None, :, 1])
-            if d.min() <= reach:
-                return True
-        return False
-
     def steer(self, pose: tuple[float, float, float], goal: tuple[float, float],
               obstacles: np.ndarray | None = None) -> tuple[float, float] | None:
         """(distance along the route to the goal, bearing of the steering point relative to the
@@ -327,9 +298,7 @@ class RouteFollower:
         off = math.inf
         if self.route is not None:
             _, _, off = self.route.carrot((x, y), s.lookahead_m)
-        due = self._age >= s.replan_every and (
-            self._age >= STALE_AFTER * s.replan_every or self._obstacles_near_route(obstacles))
-        if self.route is None or due or off > 2.0 * s.cell_m + s.lookahead_m / 2.0:
+        if self.route is None or self._age >= s.replan_every or off > 2.0 * s.cell_m + s.lookahead_m / 2.0:
             route = self.planner.plan((x, y), goal, obstacles)
             if route is None and obstacles is not None and len(obstacles):
                 route = self.planner.plan((x, y), goal)  # walled in by echoes: the map's route

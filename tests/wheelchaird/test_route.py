@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from wheelchaird.route import STALE_AFTER, Route, RouteFollower, RoutePlanner, RouteSettings
+from wheelchaird.route import Route, RouteFollower, RoutePlanner, RouteSettings
 
 ROOM = [((0.0, 0.0), (8.0, 0.0)), ((8.0, 0.0), (8.0, 6.0)), ((8.0, 6.0), (0.0, 6.0)), ((0.0, 6.0), (0.0, 0.0))]
 BOX = np.array([[3.5, 2.5], [4.5, 2.5], [4.5, 3.5], [3.5, 3.5]])
@@ -96,17 +96,7 @@ def test_follower_steers_at_the_route_and_replans() -> None:
     assert follower.route is first  # kept between re-plans
     for _ in range(3):
         follower.steer((1.0, 3.0, 0.0), (7.0, 3.0))
-    assert follower.route is first  # no echo near it: kept past the re-plan period
-    for _ in range(3 * STALE_AFTER):
-        follower.steer((1.0, 3.0, 0.0), (7.0, 3.0))
-    assert follower.route is not first  # stale: planned again
-    # an echo heard near the route: planned again at the next period, round it
-    second = follower.route
-    assert second is not None
-    echo = second.points[len(second.points) // 2][None, :] + 0.3
-    for _ in range(3):
-        follower.steer((1.0, 3.0, 0.0), (7.0, 3.0), echo)
-    assert follower.route is not second
+    assert follower.route is not first  # planned again
     # a new goal: a new route at once
     follower.steer((1.0, 3.0, 0.0), (1.0, 5.0))
     assert follower.route is not None and np.allclose(follower.route.points[-1], (1.0, 5.0))
