@@ -57,10 +57,6 @@ class EkfParams(BaseModel):
 
     dv_left_m_s: float = Field(0.015, gt=0.0, description="ΔVg: bound of the uniform left-wheel speed error, m/s")
     dv_right_m_s: float = Field(0.015, gt=0.0, description="ΔVd: bound of the uniform right-wheel speed error, m/s")
-    dv_at_rest_m_s: float = Field(
-        0.0005, gt=0.0, description="ΔV of a step whose encoders saw both wheels stand still (their quantum), m/s"
-    )
-    rest_speed_m_s: float = Field(0.001, ge=0.0, description="a measured wheel speed at most this is standing still, m/s")
     p0: tuple[float, float, float] = Field(
         (0.01, 0.01, 0.003), description="P0 diagonal (εx, εy, εθ): variances, m², m², rad²"
     )
@@ -244,7 +240,6 @@ class Ekf:
         self._gate_sigma = math.sqrt(self._gate)
         q = 1.0 / 3.0
         self._q = (params.dv_left_m_s**2 * q, params.dv_right_m_s**2 * q)
-        self._q_rest = params.dv_at_rest_m_s**2 * q
         # Segment geometry for the association, and one plane per infinite line.
         self._planes: list[tuple[float, float]] = [plane_of_segment(*map(float, row)) for row in seg]
         ids: list[int] = []
@@ -312,18 +307,12 @@ class Ekf:
 
     # -- prediction (eq. 7-12) -----------------------------------------------
     def predict(self, v_left: float, v_right: float, dt: float) -> None:
-        """x = f(x, u) (eq. 1); P = A P Aᵀ + G Qmax Gᵀ with Qmax = diag(ΔVg²/3, ΔVd²/3) (ΔV at rest
-        when both measured speeds are within `rest_speed_m_s` of zero)."""
+        """x = f(x, u) (eq. 1); P = A P Aᵀ + G Qmax Gᵀ with Qmax = diag(ΔVg²/3, ΔVd²/3)."""
         if not (math.isfinite(v_left) and math.isfinite(v_right) and math.isfinite(dt)) or dt < 0.0:
             raise ValueError(f"predict needs finite speeds and dt >= 0, got ({v_left}, {v_right}, {dt})")
         self._x, (a, b), g = motion_model(self._x, v_left, v_right, dt, self.track_m, self.params.integration)
         p00, p01, p02, p11, p12, p22 = self._p
         q0, q1 = self._q
-        if abs(v_left) <= self.params.rest_speed_m_s and abs(v_right) <= self.params.rest_speed_m_s:
-            # A chair whose encoders saw no counts did not move by the speed error of a moving
-            # wheel: with the constant ΔV a parked chair's covariance grew without bound, until a
-            # wrong wall match passed the widened gate (an old soak's 0.6 m jump after a long wait).
-            q0 = q1 = self._q_rest
         (g00, g01), (g10, g11), (g20, g21) = g
         self._p = [
             p00 + 2 * a * p02 + a * a * p22 + g00 * g00 * q0 + g01 * g01 * q1,

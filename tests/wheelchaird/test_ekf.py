@@ -404,23 +404,3 @@ def test_a_reading_at_the_edge_of_the_sonars_range_is_not_used() -> None:
     ekf = Ekf(EkfParams(max_used_range_m=3.0), CHAIR, ROOM)
     ekf.reset((3.0, 2.0, 0.0), np.diag([1.0, 1.0, 0.05]))
     assert ekf.update_ranges(far).outcomes[1] == "used"
-
-
-def test_a_parked_chair_s_covariance_does_not_grow_like_a_moving_one_s() -> None:
-    # an hour parked: with the moving wheels' speed error the heading SD would pass a radian
-    # (and the gate let wrong walls in); with the encoders' quantum it stays within a degree
-    ekf = Ekf(EkfParams(), CHAIR, ROOM)
-    ekf.reset((3.0, 2.0, 0.0), np.diag([0.01, 0.01, 0.003]))
-    for _ in range(3600):
-        ekf.predict(0.0, 0.0, 1.0)
-    assert math.sqrt(ekf.cov[2, 2]) < math.sqrt(0.003) + math.radians(1.0)
-    moving = Ekf(EkfParams(), CHAIR, ROOM)
-    moving.reset((3.0, 2.0, 0.0), np.diag([0.01, 0.01, 0.003]))
-    for _ in range(3600):
-        moving.predict(0.1, 0.1, 1.0)
-    assert math.sqrt(moving.cov[2, 2]) > 1.0
-    # a step that moved (one wheel above the rest speed) takes the moving bound
-    one = Ekf(EkfParams(), CHAIR, ROOM)
-    one.reset((3.0, 2.0, 0.0), np.diag([0.01, 0.01, 0.003]))
-    one.predict(0.0, 0.01, 1.0)
-    assert one.cov[2, 2] - 0.003 > 0.5 * (0.015**2 / 3) * 2 / CHAIR.drive.track_m**2
