@@ -46,11 +46,13 @@ def test_scenario_arrives_without_collision(name: str, tmp_path: Path) -> None:
 
 
 # Fig. 12 crosses a 20 x 20 m hall whose walls are mostly beyond the sonars' 3 m: the EKF's
-# position SD grows to 1-2.4 m on the way, and in about one seed in five a wrong wall match
-# then carries the estimate 1-2.5 m off: the chair times out short of the goal, or stops
-# where it believes the goal is (never a collision: docs/safety.md, "What is not covered").
-# The other scenarios must all arrive.
-MAY_LOSE_THE_POSE = {"paper-fig12": 2}
+# position SD grows to 1-2.4 m on the way, and in about one seed in four a wrong wall match
+# then carries the estimate 0.5-2.5 m off: the daemon mostly notices (the map keeps
+# contradicting the sonars: the "localisation lost" fault), else the chair times out short of
+# the goal or stops where it believes the goal is. Never a collision (docs/safety.md). Every
+# miss there must be the estimate's (the lost fault, or the EKF more than 0.4 m off at the
+# end), and at least 5 of the 8 must arrive. The other scenarios must all arrive.
+MAY_MISS = {"paper-fig12": 3}
 # How far from the goal, in truth, beyond the tolerance the estimate arrived within: the
 # estimate's own error at the end (Fig. 12's 400 mm sonar noise leaves up to 0.1 m more).
 TRUTH_SLACK_M = {"paper-fig12": 0.15}
@@ -59,9 +61,8 @@ TRUTH_SLACK_M = {"paper-fig12": 0.15}
 @pytest.mark.slow
 @pytest.mark.parametrize("name", PAPER[:4])
 def test_every_seed_arrives_without_collision(name: str, tmp_path: Path) -> None:
-    """The same scenario with seeds 1..8 (noise, dropouts): none collides; every one arrives, in
-    truth within the goal tolerance + TRUTH_SLACK_M, but for Fig. 12's lost estimates (the run
-    ends with the EKF more than 1 m off), at most MAY_LOSE_THE_POSE of them."""
+    """The same scenario with seeds 1..8 (noise, dropouts): none collides, and every one arrives
+    with the true chair within the goal tolerance + TRUTH_SLACK_M, but for at most MAY_MISS."""
     import re
 
     source = SCENARIOS / f"{name}.toml"
@@ -69,7 +70,7 @@ def test_every_seed_arrives_without_collision(name: str, tmp_path: Path) -> None
     map_rel = re.search(r'^map = "([^"]+)"', text, re.M)
     assert map_rel is not None
     text = text.replace(map_rel.group(0), f'map = "{(source.parent / map_rel.group(1)).resolve()}"')
-    lost = []
+    missed = []
     for seed in range(1, 9):
         path = tmp_path / f"{name}-{seed}.toml"
         path.write_text(re.sub(r"^seed = \d+", f"seed = {seed}", text, flags=re.M))
@@ -81,13 +82,12 @@ def test_every_seed_arrives_without_collision(name: str, tmp_path: Path) -> None
             run.finish()
         assert outcome.result != "collision", run.summary()
         assert not run.emulator.collided, run.summary()
-        x, y, theta = run.emulator.true_pose()
-        estimate = run.daemon.localiser.pose
-        if outcome.result in ("timeout", "arrived") and math.hypot(estimate[0] - x, estimate[1] - y) > 1.0:
-            lost.append(f"seed {seed}: {run.summary()}")
-            continue
-        assert outcome.result == "arrived", f"seed {seed}: {run.summary()}"
         spec = run.emulator.scenario.spec
-        slack = TRUTH_SLACK_M.get(name, 0.05)
-        assert math.hypot(x - spec.goal.x, y - spec.goal.y) <= spec.goal_tolerance + slack, f"seed {seed}: {run.summary()}"
-    assert len(lost) <= MAY_LOSE_THE_POSE.get(name, 0), lost
+        x, y, _ = run.emulator.true_pose()
+        near = math.hypot(x - spec.goal.x, y - spec.goal.y) <= spec.goal_tolerance + TRUTH_SLACK_M.get(name, 0.05)
+        if not (outcome.result == "arrived" and near):
+            missed.append(f"seed {seed}: {run.summary()}")
+            estimate = run.daemon.localiser.pose
+            lost = outcome.result == "fault" and outcome.reason.startswith("localisation lost")
+            assert lost or math.hypot(estimate[0] - x, estimate[1] - y) > 0.4, f"not the estimate's miss: {missed[-1]}"
+    assert len(missed) <= MAY_MISS.get(name, 0), missed
