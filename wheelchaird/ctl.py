@@ -174,8 +174,10 @@ def format_status(reply: dict[str, Any]) -> str:
     if isinstance(boards, dict):
         for name, health in boards.items():
             if isinstance(health, dict):
-                state = "ok" if health.get("ok") else "LOST"
-                details = ", ".join(f"{k}={v}" for k, v in health.items() if k != "ok")
+                # the daemon's link summary says "ok", "degraded" or "lost" under "health"
+                state = str(health.get("health", "?"))
+                state = state.upper() if state == "lost" else state
+                details = ", ".join(f"{k}={v}" for k, v in health.items() if k not in ("health", "name"))
                 lines.append(f"board     {name}: {state}" + (f" ({details})" if details else ""))
             else:
                 lines.append(f"board     {name}: {health}")

@@ -12,6 +12,7 @@ from pathlib import Path
 from firmware_protocol.registers import Mode
 from tests.system.harness import bench_scenario, start
 from wheelchaird.control import ControlServer, ControlSettings
+from wheelchaird.ctl import format_status
 
 
 def _client(path: Path) -> tuple[socket.socket, object]:
@@ -61,6 +62,11 @@ def test_requests_through_the_socket_while_the_cycle_runs(tmp_path: Path) -> Non
         assert run.emulator.cb405.mode == Mode.STOP
         status = _ask(sock, reader, '{"cmd": "status"}')
         assert status["mode"] == "stopped" and status["goal"] == [2.0, 0.5]
+        assert status["localisation"] == "sure"
+        # wheelchairctl's reading of the daemon's own reply: both boards answer
+        text = format_status(status)
+        assert "board     cb405: ok" in text and "board     pic: ok" in text, text
+        assert "LOST" not in text
         sock.close()
     finally:
         done.set()

@@ -29,7 +29,10 @@ STATUS = {
     "cov": [[0.0004, 0.0, 0.0], [0.0, 0.0009, 0.0], [0.0, 0.0, 0.0001]],
     "goal": [2.0, 0.0],
     "distance_to_goal": 9.43,
-    "boards": {"cb405": {"ok": True, "failures_in_a_row": 0}, "pic": {"ok": False, "failures_in_a_row": 5}},
+    # the daemon's shape (wheelchaird.link BoardLink.summary plus failures_in_a_row); a made-up
+    # {"ok": ...} shape here once hid that wheelchairctl showed every board as LOST
+    "boards": {"cb405": {"name": "cb405", "url": "sim://cb405", "health": "ok", "failures_in_a_row": 0},
+               "pic": {"name": "pic", "url": "sim://pic", "health": "lost", "failures_in_a_row": 5}},
 }
 
 
