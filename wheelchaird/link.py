@@ -171,10 +171,11 @@ class BoardLink:
             raise LinkLost(self.name, f"cannot open {self.url}: {exc}") from exc
 
     def reopen(self) -> None:
-        """Close whatever is left of the port and open it again (raises LinkLost if still gone)."""
+        """Close whatever is left of the port and open it again (raises LinkLost if still gone).
+        The failure count stays: an open port is not an answering board (a silent board's port
+        opens fine), and the link is healthy again only after a transaction succeeds."""
         self.close()
         self.open()
-        self.counters.consecutive_failures = 0
 
     def close(self) -> None:
         port, self._port = self._port, None

@@ -101,6 +101,28 @@ duration = 3.0
         run.finish()
 
 
+def test_a_silent_board_stays_lost_while_its_port_reopens(tmp_path: Path) -> None:
+    # a silent board's port opens fine: the background re-open must not make it look healthy
+    events = """
+[[events]]
+at = 2.6
+kind = "board_silent"
+board = "pic"
+duration = 10.0
+"""
+    run = start(bench_scenario(tmp_path, events), config(max_consecutive_failures=2))
+    try:
+        records = cycles(run, 8)
+        assert any(r.mode == "fault" for r in records)
+        for _ in range(3):
+            cycles(run, 1)
+            assert run.daemon.status()["boards"]["pic"]["health"] == "lost"
+        records = cycles(run, 4)  # silent until t = 12.6: back, and healthy again
+        assert run.daemon.status()["boards"]["pic"]["health"] == "ok"
+    finally:
+        run.finish()
+
+
 def test_motion_board_silent_faults_and_its_watchdog_stops_the_wheels(tmp_path: Path) -> None:
     events = """
 [[events]]
