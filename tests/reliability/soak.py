@@ -229,7 +229,9 @@ def soak(hours: float, seed: int = 1, progress: Callable[[str], None] | None = N
         k = 0
         try:
             while k < total_cycles:
-                if goal is None and previous_mode in ("idle", "arrived"):
+                # a new goal when the last one was reached, or when the daemon has none (an arrival
+                # the driver did not see as one, e.g. inside a hold: it resumes to idle then)
+                if previous_mode in ("idle", "arrived") and (goal is None or daemon.modes.goal is None):
                     goal = new_goal()
                     best = (math.inf, emulator.now())
                 c0 = time.perf_counter()
