@@ -67,15 +67,13 @@ y = 0.0
         run.finish()
 
 
+def _silent(board: str, at: float, duration: float) -> str:
+    """The [[events]] TOML of one board going silent."""
+    return f'\n[[events]]\nat = {at}\nkind = "board_silent"\nboard = "{board}"\nduration = {duration}\n'
+
+
 def test_sonar_board_silent_gives_zero_at_once_then_fault_and_no_restart(tmp_path: Path) -> None:
-    events = """
-[[events]]
-at = 4.6
-kind = "board_silent"
-board = "pic"
-duration = 3.0
-"""
-    run = start(bench_scenario(tmp_path, events), config(max_consecutive_failures=2))
+    run = start(bench_scenario(tmp_path, _silent("pic", 4.6, 3.0)), config(max_consecutive_failures=2))
     try:
         records = cycles(run, 5)
         assert records[-1].mode == "seek" and records[-1].cmd is not None and records[-1].cmd[0] > 0.1
@@ -103,14 +101,7 @@ duration = 3.0
 
 def test_a_silent_board_stays_lost_while_its_port_reopens(tmp_path: Path) -> None:
     # a silent board's port opens fine: the background re-open must not make it look healthy
-    events = """
-[[events]]
-at = 2.6
-kind = "board_silent"
-board = "pic"
-duration = 10.0
-"""
-    run = start(bench_scenario(tmp_path, events), config(max_consecutive_failures=2))
+    run = start(bench_scenario(tmp_path, _silent("pic", 2.6, 10.0)), config(max_consecutive_failures=2))
     try:
         records = cycles(run, 8)
         assert any(r.mode == "fault" for r in records)
@@ -124,14 +115,7 @@ duration = 10.0
 
 
 def test_motion_board_silent_faults_and_its_watchdog_stops_the_wheels(tmp_path: Path) -> None:
-    events = """
-[[events]]
-at = 4.6
-kind = "board_silent"
-board = "cb405"
-duration = 4.0
-"""
-    run = start(bench_scenario(tmp_path, events), config(max_consecutive_failures=2))
+    run = start(bench_scenario(tmp_path, _silent("cb405", 4.6, 4.0)), config(max_consecutive_failures=2))
     try:
         cycles(run, 5)
         assert run.emulator.cb405.wheel_output()[0] > 0.1
