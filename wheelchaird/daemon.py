@@ -88,6 +88,8 @@ LOST_FAULT = "localisation lost: most sonar readings disagree with the map at th
 # Walls this near the chair may explain an echo the memory would keep (the sensors sit
 # up to 0.8 m ahead of the axle, and the memory keeps echoes up to 1.5 m).
 EXPLAIN_RADIUS_M = 2.5
+# ... and those this near are what the governor checks the swept footprint against (m).
+GOVERNOR_WALLS_M = 2.0
 
 
 class StartError(RuntimeError):
@@ -631,12 +633,12 @@ class Daemon:
         if self.pose_known and pic_in is not None:
             self.localiser.update(list(present))
         self._sure_now = self._sure()
-        if self.pose_known and pic_in is not None:
-            if self._sure_now:
-                # an echo where the map has a surface (a wall, a jamb, a corner): the wall
-                # check covers it, and its arc (most of which is empty) need not be remembered
-                walls = self.walls.near(self.localiser.pose, EXPLAIN_RADIUS_M)
-                explained = self.walls.explains(walls, fired or self.governor.sonars, ranges, MAP_EXPLAINS_M)
+        # the map's walls near the estimate, body frame: for the explained echoes and the governor
+        walls = self.walls.near(self.localiser.pose, EXPLAIN_RADIUS_M) if self.pose_known else None
+        if self._sure_now and pic_in is not None and walls is not None:
+            # an echo where the map has a surface (a wall, a jamb, a corner): the wall
+            # check covers it, and its arc (most of which is empty) need not be remembered
+            explained = self.walls.explains(walls, fired or self.governor.sonars, ranges, MAP_EXPLAINS_M)
         odom_now = tuple(float(v) for v in self.odometry.pose)
         if pic_in is not None:
             self.memory.update(self.clock.now(), odom_now, ranges, explained, fired)
@@ -699,8 +701,8 @@ class Daemon:
         governed = None
         if decision.drive:
             known = [self.memory.points_body(odom_now)]
-            if pose is not None:
-                known.append(self.walls.near(pose))
+            if walls is not None and len(walls):
+                known.append(walls[np.hypot(walls[:, 0], walls[:, 1]) < GOVERNOR_WALLS_M])
             points = np.concatenate(known)
             result = self.governor.apply(wish[0], wish[1], ranges, points, explained, fired)
             result, escaped = self.escape.apply(result, ranges, points, seek_phi, self._sure_now, explained, fired)
@@ -741,7 +743,8 @@ class Daemon:
 
     def _sure(self) -> bool:
         """Whether the estimate is sure enough to place the map's walls by: its position SD is
-        small and the map has not kept disagreeing with the sonars (`Localiser.suspect`)."""
+        small and the map has not kept disagreeing with the sonars (`Localiser.suspect`).
+        Called once a cycle: it also logs the watch turning suspect or consistent again."""
         if not self.pose_known:
             return False
         cov = self.localiser.cov
