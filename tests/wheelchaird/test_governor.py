@@ -389,3 +389,20 @@ def test_an_echo_is_drawn_from_where_its_sensor_fired() -> None:
     assert g.apply(0.15, 0.15, ranges).left_m_s < 0.15  # slowed for it
     g.reset()
     assert g.apply(0.15, 0.15, ranges, mounts=moved) == GovernorResult(0.15, 0.15)
+
+
+def test_a_beam_from_another_direction_does_not_clear_what_it_cannot_have_heard() -> None:
+    # a face heard head-on by the front sensor; a beam meeting the same spot from far off
+    # that line of sight would have its echo reflected away (specular): its silence clears nothing
+    from wheelchaird.governor import EchoMemory
+
+    memory = EchoMemory(SONARS)
+    memory.update(0.0, (0.0, 0.0, 0.0), [None, 1.0, None, None])  # heard at (1.8, 0)
+    n = len(memory)
+    # the chair now stands 1.2 m to the side, facing the spot across: the front beam
+    # looks through it at about 70 degrees to the first line of sight, and hears nothing
+    memory.update(1.0, (1.8, -1.2 - 0.8, math.pi / 2), [None, None, None, None])
+    assert len(memory) == n
+    # from where it was heard, the same silence does clear it
+    memory.update(2.0, (0.0, 0.0, 0.0), [None, None, None, None])
+    assert len(memory) < n
