@@ -18,7 +18,7 @@ import numpy as np
 
 from wheelchaird.chairconfig import load_chair
 from wheelchaird.controllers import AvoidController, SeekController, goal_polar
-from wheelchaird.ekf import Ekf, EkfParams
+from wheelchaird.localisation.ekf import Ekf, EkfParams
 from wheelchaird.mapfile import MapModel
 from wheelchaird.switch import HysteresisSwitch
 

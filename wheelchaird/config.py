@@ -25,8 +25,9 @@ from pydantic import (
 
 from wheelchaird.chairconfig import format_validation_error, read_toml
 from wheelchaird.control import ControlSettings
-from wheelchaird.ekf import EkfParams
 from wheelchaird.errors import ConfigError
+from wheelchaird.localisation import LocalisationSettings
+from wheelchaird.localisation.ekf import EkfParams
 from wheelchaird.route import RouteSettings
 from wheelchaird.telemetry import TelemetrySettings
 
@@ -151,6 +152,7 @@ class DaemonConfig(_Model):
     cycle: CycleSettings = CycleSettings()
     switch: SwitchSettings = SwitchSettings()
     fuzzy: FuzzySettings = FuzzySettings()
+    localisation: LocalisationSettings = LocalisationSettings()  # which estimator runs
     ekf: EkfParams = EkfParams()  # the navigation core's own model of the [ekf] table
     governor: GovernorConfig = GovernorConfig()
     route: RouteSettings = RouteSettings()  # intermediate target points (wheelchaird/route.py)

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from wheelchaird.errors import ConfigError
 from wheelchaird.fuzzy import RuleBase, load_rulebase
-from wheelchaird.odometry import wrap_angle
+from wheelchaird.localisation.odometry import wrap_angle
 
 __all__ = ["AvoidController", "SeekController", "DEFAULT_FUZZY_DIR"]
 

@@ -53,7 +53,8 @@ from wheelchaird.governor import (
     SonarMount,
 )
 from wheelchaird.link import BoardLink, LinkError, transact_all
-from wheelchaird.localiser import Localiser
+from wheelchaird.localisation import Estimator, make_estimator
+from wheelchaird.localisation.odometry import Odometry
 from wheelchaird.mapfile import load_map
 from wheelchaird.mapwalls import MapWalls
 from wheelchaird.modes import (
@@ -63,10 +64,19 @@ from wheelchaird.modes import (
     ModeMachine,
     Observation,
 )
-from wheelchaird.odometry import Odometry
 from wheelchaird.record import CycleRecord
 from wheelchaird.route import RouteFollower, RoutePlanner
 from wheelchaird.sonar_age import fired_from, to_present
+from wheelchaird.stages import (
+    Decided,
+    Governed,
+    Localised,
+    Perceived,
+    Planned,
+    Polled,
+    Sensed,
+    StageTimer,
+)
 from wheelchaird.switch import HysteresisSwitch
 
 log = structlog.get_logger(module="wheelchaird.daemon")
@@ -77,10 +87,9 @@ TruthSource = Callable[[], Pose]
 REQUEST_TIMEOUT_S = 5.0
 # Longest gap between two encoder readings whose travel odometry still takes (s).
 MAX_ODOMETRY_GAP_S = 600.0
-# An echo within this of the range the map predicts for its sensor is the map's wall (m).
+# An echo within this of the range the map predicts for its sensor is the map's wall (m),
+# while the estimate is sure (localisation.base.SURE_SD_M).
 MAP_EXPLAINS_M = 0.10
-# ... and only while the estimate is this sure of the position (m, standard deviation).
-MAP_EXPLAINS_SD_M = 0.15
 # Spacing of the map's wall points the governor checks (m): below the lateral margin.
 WALL_SAMPLE_M = 0.02
 # The fault of a chair whose estimate the map keeps contradicting (Localiser.suspect).
@@ -186,7 +195,7 @@ class Daemon:
         # A CB405 that was silent for a while but not reset still counted the wheels:
         # keep that travel (a reset shows as TICK_MS going back, a delta of ~2^32 ms).
         self.odometry = Odometry(self.chair.counts_per_m, self.chair.drive.track_m, max_dt_s=MAX_ODOMETRY_GAP_S)
-        self.localiser = Localiser(config, self.chair, self.building)
+        self.localiser: Estimator = make_estimator(config, self.chair, self.building)
         self.pose_known = False
         self.odom_pose: np.ndarray | None = None
         self.cb405: Cb405Client | None = None
@@ -366,7 +375,8 @@ class Daemon:
 
     def _dispatch(self, cmd: str, args: dict[str, Any]) -> dict[str, Any]:
         if cmd == "pose":
-            return self.set_pose(float(args["x"]), float(args["y"]), float(args["theta"]))
+            return self.set_pose(float(args["x"]), float(args["y"]), float(args["theta"]),
+                                 sd_xy_m=args.get("sd_xy"), sd_theta_rad=args.get("sd_theta"))
         if cmd == "goto":
             return self.goto(float(args["x"]), float(args["y"]))
         if cmd == "stop":
@@ -377,10 +387,15 @@ class Daemon:
             return self.resume()
         return _refuse(f"unknown cmd {cmd!r}")
 
-    def set_pose(self, x: float, y: float, theta: float) -> dict[str, Any]:
-        """Where the chair stands now: the EKF and the odometry restart from it (with P0)."""
+    def set_pose(self, x: float, y: float, theta: float, *, sd_xy_m: float | None = None,
+                 sd_theta_rad: float | None = None) -> dict[str, Any]:
+        """Where the chair stands now, and how unsure that is (SDs; None: the configured P0):
+        the estimator and the odometry restart from it."""
         if not all(math.isfinite(v) for v in (x, y, theta)):
             return _refuse("pose must be finite")
+        for name, sd in (("sd_xy", sd_xy_m), ("sd_theta", sd_theta_rad)):
+            if sd is not None and not (math.isfinite(sd) and sd > 0.0):
+                return _refuse(f"{name} must be a finite number > 0")
         if not self.building.contains_free(x, y, 0.0):
             return _refuse(f"pose ({x:.2f}, {y:.2f}) is outside the map or inside a known obstacle")
         if self.last_cb405 is None:
@@ -388,12 +403,12 @@ class Daemon:
         c = self.last_cb405
         self.odometry.reset((x, y, theta), c.enc_left, c.enc_right, c.tick_ms)
         self.odom_pose = np.array([x, y, theta])
-        self.localiser.reset((x, y, theta))
+        self.localiser.reset((x, y, theta), sd_xy_m, sd_theta_rad)
         self.memory.reset()  # its frame is the odometry's, which just jumped
         if self.router is not None:
             self.router.reset()
         self.pose_known = True
-        log.info("pose_set", x=x, y=y, theta=theta)
+        log.info("pose_set", x=x, y=y, theta=theta, sd_xy_m=sd_xy_m, sd_theta_rad=sd_theta_rad)
         return {"ok": True, "pose": [x, y, theta]}
 
     def goto(self, x: float, y: float) -> dict[str, Any]:
@@ -588,9 +603,34 @@ class Daemon:
         return record
 
     def _cycle(self, k: int, t_start: float) -> CycleRecord:
+        """One period as its stages (wheelchaird/stages.py), each timed into `stage_ms`."""
+        st = StageTimer(self.cpu_clock)
+        polled = st.run("poll", self._stage_poll)
+        sensed = st.run("sense", self._stage_sense, polled)
+        loc = st.run("localise", self._stage_localise, polled, sensed)
+        seen = st.run("perceive", self._stage_perceive, polled, sensed, loc)
+        plan = st.run("plan", self._stage_plan, loc, seen)
+        decided = st.run("decide", self._stage_decide, polled, sensed, loc, seen, plan)
+        wish = st.run("control", self._stage_control, decided, plan, seen)
+        governed = st.run("govern", self._stage_govern, decided, wish, sensed, loc, seen, plan)
+        sent = st.run("actuate", self._stage_actuate, polled, decided, governed)
+        latency_ms = (self.clock.now() - t_start) * 1000.0 if sent is not None else None
+        rec = st.run("record", self._stage_record, k, t_start, loc, st.compute_ms, sent, latency_ms, governed)
+        rec.stage_ms = dict(st.ms)
+        if self.notifier is not None and not sensed.faults and not loc.faults and not sensed.degraded \
+                and governed.decision.mode != "fault":
+            self.notifier.watchdog()
+        return rec
+
+    def _stage_poll(self) -> Polled:
+        """Re-open a lost board, then read both boards' input blocks together."""
         self._recover()
         cb_in, pic_in = self._poll()
-        cpu0 = self.cpu_clock()
+        return Polled(cb_in, pic_in)
+
+    def _stage_sense(self, polled: Polled) -> Sensed:
+        """Judge the boards, take the wheel step, and the ranges as read and as of now."""
+        cb_in, pic_in = polled.cb405, polled.pic
         self.monitor.link_result("cb405", cb_in is not None)
         self.monitor.link_result("pic", pic_in is not None)
         if cb_in is not None:
@@ -611,155 +651,185 @@ class Daemon:
             cb_in.status & Cb405Status.MANUAL_ACTIVE
         ):
             faults.append(f"cb405 left AUTO by itself (MODE_ACTIVE {cb_in.mode_active.name})")
-        # odometry and the EKF
+        step = None
         if cb_in is not None:
             step = self.odometry.update(cb_in.enc_left, cb_in.enc_right, cb_in.tick_ms)
             self.last_wheel = [step.v_left_m_s, step.v_right_m_s]
             if self.pose_known:
                 self.odom_pose = np.asarray(step.pose, dtype=float)
-                if step.valid:
-                    self.localiser.predict(step.v_left_m_s, step.v_right_m_s, step.dt_s)
-        # The sweep is up to 0.4 s old: the EKF and the avoidance read each range as its sensor
+        # The sweep is up to 0.4 s old: the estimator and the avoidance read each range as its sensor
         # would take it now; the safety checks draw each echo from where its sensor fired.
         present: list[float | None] = list(ranges)
         fired: list[SonarMount] | None = None
-        if cb_in is not None and pic_in is not None and step.valid:
+        ages = [a / 1000.0 for a in pic_in.ages_ms[: len(ranges)]] if pic_in is not None else None
+        if step is not None and ages is not None and step.valid:
             v = (step.v_left_m_s + step.v_right_m_s) / 2.0
             omega = (step.v_right_m_s - step.v_left_m_s) / self.chair.drive.track_m
-            ages = [a / 1000.0 for a in pic_in.ages_ms[: len(ranges)]]
             present = to_present(ranges, ages, self.governor.sonars, v, omega)
             fired = fired_from(self.governor.sonars, ages, v, omega)
-        explained: list[bool] | None = None
-        if self.pose_known and pic_in is not None:
-            self.localiser.update(list(present))
+        return Sensed(faults, degraded, step, ranges, present, fired, ages)
+
+    def _stage_localise(self, polled: Polled, sensed: Sensed) -> Localised:
+        """The estimator: predict from the wheel step, correct from the sweep; is it sure, is it lost?"""
+        if not self.pose_known:
+            self._sure_now = False
+            return Localised(None, None, False)
+        step = sensed.step
+        if step is not None and step.valid:
+            self.localiser.predict(step.v_left_m_s, step.v_right_m_s, step.dt_s)
+        if polled.pic is not None:
+            self.localiser.update(list(sensed.present), sensed.ages_s)
         self._sure_now = self._sure()
-        # the map's walls near the estimate, body frame: for the explained echoes and the governor
-        walls = self.walls.near(self.localiser.pose, EXPLAIN_RADIUS_M) if self.pose_known else None
-        if self._sure_now and pic_in is not None and walls is not None:
+        faults = []
+        if self.modes.driving and self.localiser.suspect:
+            faults.append(LOST_FAULT)  # the goal and the map's walls are placed by a wrong pose
+        pose, cov = self.localiser.pose, self.localiser.cov
+        if not (np.all(np.isfinite(pose)) and np.all(np.isfinite(cov))):
+            faults.append("non-finite pose estimate")
+        return Localised(pose, cov, self._sure_now, faults)
+
+    def _stage_perceive(self, polled: Polled, sensed: Sensed, loc: Localised) -> Perceived:
+        """The map's walls near the chair, the echoes they explain, the echo memory, the avoidance's view."""
+        walls = self.walls.near(loc.pose, EXPLAIN_RADIUS_M) if loc.pose is not None else None
+        explained: list[bool] | None = None
+        if loc.sure and polled.pic is not None and walls is not None:
             # an echo where the map has a surface (a wall, a jamb, a corner): the wall
             # check covers it, and its arc (most of which is empty) need not be remembered
-            explained = self.walls.explains(walls, fired or self.governor.sonars, ranges, MAP_EXPLAINS_M)
+            explained = self.walls.explains(walls, sensed.fired or self.governor.sonars, sensed.ranges, MAP_EXPLAINS_M)
         odom_now = tuple(float(v) for v in self.odometry.pose)
-        if pic_in is not None:
-            self.memory.update(self.clock.now(), odom_now, ranges, explained, fired)
-        if self.modes.driving and self.pose_known and self.localiser.suspect:
-            faults.append(LOST_FAULT)  # the goal and the map's walls are placed by a wrong pose
-        pose = self.localiser.pose if self.pose_known else None
-        cov = self.localiser.cov if self.pose_known else None
-        if pose is not None and not (np.all(np.isfinite(pose)) and cov is not None and np.all(np.isfinite(cov))):
-            faults.append("non-finite pose estimate")
-        distance = math.inf
-        phi = 0.0
-        goal = self.modes.goal
+        if polled.pic is not None:
+            self.memory.update(self.clock.now(), odom_now, sensed.ranges, explained, sensed.fired)
+        # what the switch and the avoidance see: the live ranges, or nearer remembered echoes.
+        # With the route on, a wall the map explains is the route's to steer round (it plans
+        # through the door with clearance); the switch and the avoidance react to what the map
+        # does not know. The governor checks both either way.
+        remembered = self.memory.sector_ranges(odom_now, self.avoid_sensors)
+        present = sensed.present
+        mapped = explained if (explained is not None and self.router is not None) else [False] * len(present)
+        avoid_ranges = [_nearer(None if mapped[i] else present[i], m)
+                        for i, m in zip(self.avoid_sensors, remembered)]
+        return Perceived(walls, explained, odom_now, self.memory.points_body(odom_now), avoid_ranges)  # type: ignore[arg-type]
+
+    def _stage_plan(self, loc: Localised, seen: Perceived) -> Planned:
+        """The goal in polar form; with the route on, the route's carrot point instead."""
+        distance, phi = math.inf, 0.0
+        goal, pose = self.modes.goal, loc.pose
         if goal is not None and pose is not None and np.all(np.isfinite(pose)):
             distance, phi = goal_polar((float(pose[0]), float(pose[1]), float(pose[2])), goal)
         seek_d, seek_phi = distance, phi
         if self.router is not None and goal is not None and math.isfinite(distance) and self.modes.driving:
             # intermediate target points: steer along a route on the map, round what was heard
-            heard = self.memory.points_body(odom_now)
             pose_t = (float(pose[0]), float(pose[1]), float(pose[2]))  # type: ignore[index]
+            heard = seen.heard
             steer = self.router.steer(pose_t, goal, EchoMemory._to_world(pose_t, heard) if len(heard) else None)
             if steer is not None:
                 seek_d, seek_phi = steer
+        return Planned(distance, phi, seek_d, seek_phi)
+
+    def _stage_decide(self, polled: Polled, sensed: Sensed, loc: Localised, seen: Perceived, plan: Planned) -> Decided:
+        """The mode machine: joystick, ESTOP, faults, the hysteresis switch, arrival."""
+        cb_in = polled.cb405
         status = cb_in.status if cb_in is not None else Cb405Status(0)
-        # what the switch and the avoidance see: the live ranges, or nearer remembered echoes
-        remembered = self.memory.sector_ranges(odom_now, self.avoid_sensors)
-        # With the route on, a wall the map explains is the route's to steer round (it plans
-        # through the door with clearance); the switch and the avoidance react to what the map
-        # does not know. The governor checks both either way.
-        mapped = explained if (explained is not None and self.router is not None) else [False] * len(present)
-        avoid_ranges = [_nearer(None if mapped[i] else present[i], m)
-                        for i, m in zip(self.avoid_sensors, remembered)]
         obs = Observation(
             cb405_read=cb_in is not None,
             cb405_failed_out=self.monitor.failed_out("cb405"),
             manual_active=bool(status & Cb405Status.MANUAL_ACTIVE),
             joystick_deflected=bool(status & Cb405Status.JOYSTICK_DEFLECTED),
             estop=bool(status & Cb405Status.ESTOP),
-            faults=faults,
-            distances_m=[math.inf if r is None else r for r in avoid_ranges],
-            arrived=self.seek.arrived(distance),
-            degraded=degraded or pose is None,
+            faults=sensed.faults + loc.faults,
+            distances_m=[math.inf if r is None else r for r in seen.avoid_ranges],
+            arrived=self.seek.arrived(plan.distance_m),
+            degraded=sensed.degraded or loc.pose is None,
         )
         before = self.modes.mode
+        goal = self.modes.goal
         decision = self.modes.observe(obs)
         if decision.mode != before:
             log.info("mode_changed", old=before, new=decision.mode, reason=decision.reason)
             if decision.mode == "arrived" and goal is not None:
-                log.info("arrived", x=goal[0], y=goal[1], distance_m=distance)
+                log.info("arrived", x=goal[0], y=goal[1], distance_m=plan.distance_m)
             if decision.mode == "fault":
                 log.warning("fault", reason=decision.reason)
             if self.notifier is not None:
                 self.notifier.status(f"{decision.mode}" + (f": {decision.reason}" if decision.reason else ""))
-        # controller and governor
-        wish = (0.0, 0.0)
-        if decision.drive:
-            if decision.mode == "seek":
-                wish = self.seek.command(seek_d, seek_phi)
-            else:
-                wish = self.avoid.command(*avoid_ranges)
-        governed = None
-        if decision.drive:
-            known = [self.memory.points_body(odom_now)]
-            if walls is not None and len(walls):
-                known.append(walls[np.hypot(walls[:, 0], walls[:, 1]) < GOVERNOR_WALLS_M])
-            points = np.concatenate(known)
-            result = self.governor.apply(wish[0], wish[1], ranges, points, explained, fired)
-            result, escaped = self.escape.apply(result, ranges, points, seek_phi, self._sure_now, explained, fired)
-            if escaped and self.router is not None:
-                self.router.reset()
-            command = (result.left_m_s, result.right_m_s)
-            governed = result.reason
-            if result.reason is not None and result.reason.startswith("non-finite"):
-                decision = self.modes.fail(result.reason)  # a NaN anywhere: zero and fault
-                log.warning("fault", reason=result.reason)
-        else:
+        return Decided(before, decision)
+
+    def _stage_control(self, decided: Decided, plan: Planned, seen: Perceived) -> tuple[float, float]:
+        """The fuzzy controller the switch chose: seek (at the carrot) or avoid (Table 1)."""
+        if not decided.decision.drive:
+            return (0.0, 0.0)
+        if decided.decision.mode == "seek":
+            return self.seek.command(plan.seek_d_m, plan.seek_phi_rad)
+        return self.avoid.command(*seen.avoid_ranges)
+
+    def _stage_govern(self, decided: Decided, wish: tuple[float, float], sensed: Sensed, loc: Localised,
+                      seen: Perceived, plan: Planned) -> Governed:
+        """The safety governor (and the escape of a parked chair) between the wish and the wheels."""
+        decision = decided.decision
+        if not decision.drive:
             self.governor.reset()
-            command = (0.0, 0.0)
-        compute_ms = (self.cpu_clock() - cpu0) * 1000.0
-        # the wire
+            return Governed((0.0, 0.0), None, decision)
+        known = [seen.heard]
+        walls = seen.walls
+        if walls is not None and len(walls):
+            known.append(walls[np.hypot(walls[:, 0], walls[:, 1]) < GOVERNOR_WALLS_M])
+        points = np.concatenate(known)
+        result = self.governor.apply(wish[0], wish[1], sensed.ranges, points, seen.explained, sensed.fired)
+        result, escaped = self.escape.apply(
+            result, sensed.ranges, points, plan.seek_phi_rad, loc.sure, seen.explained, sensed.fired
+        )
+        if escaped and self.router is not None:
+            self.router.reset()
+        if result.reason is not None and result.reason.startswith("non-finite"):
+            decision = self.modes.fail(result.reason)  # a NaN anywhere: zero and fault
+            log.warning("fault", reason=result.reason)
+        return Governed((result.left_m_s, result.right_m_s), result.reason, decision)
+
+    def _stage_actuate(self, polled: Polled, decided: Decided, governed: Governed) -> tuple[float, float] | None:
+        """The wire: the command (or zero and MODE = STOP on leaving a driving mode); None: nothing sent."""
+        mode = governed.decision.mode
         sent: tuple[float, float] | None = None
-        if decision.mode != "manual" and cb_in is not None:
-            if before in DRIVING and decision.mode not in DRIVING:
+        if mode != "manual" and polled.cb405 is not None:
+            if decided.before in DRIVING and mode not in DRIVING:
                 self._leave_driving()  # zero + MODE = STOP
                 sent = (0.0, 0.0)
             else:
                 try:
-                    self._send_command(*command)
-                    sent = command
+                    self._send_command(*governed.command)
+                    sent = governed.command
                 except LinkError as exc:
                     self.monitor.link_result("cb405", False)
                     log.warning("command_failed", error=str(exc))
-        elif decision.mode == "manual" and before != "manual":
+        elif mode == "manual" and decided.before != "manual":
             self.governor.reset()
-        latency_ms = (self.clock.now() - t_start) * 1000.0 if sent is not None else None
-        rec = self._record(k, t_start, pose, cov, compute_ms)
+        return sent
+
+    def _stage_record(self, k: int, t_start: float, loc: Localised, compute_ms: float,
+                      sent: tuple[float, float] | None, latency_ms: float | None, governed: Governed) -> CycleRecord:
+        """What this cycle did, for the telemetry, the status snapshot and the tests."""
+        rec = self._record(k, t_start, loc.pose, loc.cov, compute_ms)
         rec.cmd = list(sent) if sent is not None else None
         rec.latency_ms = latency_ms
-        rec.governor = governed
-        if self.notifier is not None and not faults and not degraded and decision.mode != "fault":
-            self.notifier.watchdog()
+        rec.governor = governed.reason
         return rec
 
     def _sure(self) -> bool:
-        """Whether the estimate is sure enough to place the map's walls by: its position SD is
-        small and the map has not kept disagreeing with the sonars (`Localiser.suspect`).
+        """Whether the estimate is sure enough to place the map's walls by (`Estimator.confidence`):
+        its position SD is small and the map has not kept disagreeing with the sonars.
         Called once a cycle: it also logs the watch turning suspect or consistent again."""
-        if not self.pose_known:
-            return False
-        cov = self.localiser.cov
-        small = math.sqrt(max(0.0, float(cov[0, 0] + cov[1, 1]))) <= MAP_EXPLAINS_SD_M
-        suspect = self.localiser.suspect
+        confidence = self.localiser.confidence()
+        suspect = confidence == "suspect"
         if suspect != self._was_suspect:
             self._was_suspect = suspect
             if suspect:
-                log.warning("localisation_suspect", reason="most sonar rows disagree with the map at the estimate")
+                log.warning("localisation_suspect", reason="most sonar readings disagree with the map at the estimate")
             else:
                 log.info("localisation_consistent")
-        return small and not suspect
+        return confidence == "sure"
 
     def _record(self, k: int, t: float, pose: Any, cov: Any, compute_ms: float) -> CycleRecord:
         goal = self.modes.goal
+        calib = self.localiser.calibration if self.pose_known else None
         return CycleRecord(
             k=k, t=t, mode=self.modes.mode, reason=self.modes.reason,
             pose=None if pose is None else [float(v) for v in pose],
@@ -768,6 +838,7 @@ class Daemon:
             truth=None if self.truth is None else [float(v) for v in self.truth()],
             ranges=list(self.last_ranges), wheel=list(self.last_wheel), cmd=None,
             goal=None if goal is None else [goal[0], goal[1]], compute_ms=compute_ms, latency_ms=None,
+            calib=None if calib is None else calib.as_dict(),
         )
 
     def _publish(self, record: CycleRecord | None) -> None:

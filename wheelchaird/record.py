@@ -25,6 +25,8 @@ class CycleRecord:
     compute_ms: float
     latency_ms: float | None
     governor: str | None = None
+    stage_ms: dict[str, float] | None = None  # each stage's compute time (wheelchaird/stages.py)
+    calib: dict[str, float] | None = None  # the estimated odometry calibration, if the estimator has one
 
     def telemetry(self) -> dict[str, Any]:
         record: dict[str, Any] = {
@@ -39,4 +41,8 @@ class CycleRecord:
             record["reason"] = self.reason
         if self.governor:
             record["governor"] = self.governor
+        if self.stage_ms is not None:
+            record["stage_ms"] = self.stage_ms
+        if self.calib is not None:
+            record["calib"] = self.calib
         return record

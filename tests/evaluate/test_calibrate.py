@@ -49,7 +49,7 @@ def test_eq19_eq20_per_sensor_and_wheel(tmp_path: Path) -> None:
     assert "sigma_range_m = [" + ", ".join(f"{s.sigma:.4f}" for s in cal.sonars) + "]" in text
     assert f"dv_left_m_s = {cal.dv_m_s[0]:.5f}" in text and f"dv_right_m_s = {cal.dv_m_s[1]:.5f}" in text
     # What is printed is what the daemon's config accepts.
-    from wheelchaird.ekf import EkfParams
+    from wheelchaird.localisation.ekf import EkfParams
 
     pasted = tomllib.loads(text.split("[ekf]", 1)[1])
     params = EkfParams.model_validate(pasted)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from wheelchaird.controllers import AvoidController, SeekController, goal_polar
-from wheelchaird.odometry import integrate_pose
+from wheelchaird.localisation.odometry import integrate_pose
 
 # Table 1 of the paper (READING.md): dl, df, dr -> Vd (right), Vg (left).
 TABLE_1 = """

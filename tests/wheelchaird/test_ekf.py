@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from wheelchaird.chairconfig import load_chair
-from wheelchaird.ekf import Ekf, EkfParams, chi2_1dof, motion_model, plane_of_segment, range_model
+from wheelchaird.localisation.ekf import Ekf, EkfParams, chi2_1dof, motion_model, plane_of_segment, range_model
 from wheelchaird.mapfile import MapModel
-from wheelchaird.odometry import wrap_angle
+from wheelchaird.localisation.odometry import wrap_angle
 
 ROOT = Path(__file__).resolve().parents[2]
 CHAIR = load_chair(ROOT / "config" / "chair.toml")

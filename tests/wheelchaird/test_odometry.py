@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from wheelchaird.odometry import Odometry, integrate_pose, wrap_angle
+from wheelchaird.localisation.odometry import Odometry, integrate_pose, wrap_angle
 
 CPM = 4096 / (2 * math.pi * 0.15875)
 L = 0.56

@@ -7,7 +7,7 @@ mean x^ = (1/N) sum x_i (eq. 19) and the variance s^2 = (1/N) sum (x_i - x^)^2
 no echo, is not a sample; it is counted as a dropout).
 
 What goes into `config/wheelchaird.toml` (`[ekf]`, the keys of
-`wheelchaird.ekf.EkfParams`):
+`wheelchaird.localisation.ekf.EkfParams`):
 - `sigma_range_m`: the R diagonal's sigma_d, one per sensor in the chair
   file's order (the daemon also takes a single value). A sensor that heard
   no echo gets the largest measured sigma, so none is trusted beyond what

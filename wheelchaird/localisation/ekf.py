@@ -24,7 +24,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from wheelchaird.chairconfig import ChairConfig
 from wheelchaird.mapfile import MapModel
-from wheelchaird.odometry import Integration, wrap_angle
+from wheelchaird.localisation.odometry import Integration, wrap_angle
 
 __all__ = [
     "Ekf",
