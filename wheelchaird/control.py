@@ -8,6 +8,8 @@ Requests (validated with pydantic; numbers must be finite, extra fields are refu
     {"cmd": "stop"}
     {"cmd": "manual"}
     {"cmd": "resume"}
+    {"cmd": "map"}          the map, the chair's footprint and sensor mounts (static; ask once)
+    {"cmd": "subscribe"}    then one status line a cycle on this connection (see below)
 
 Replies: `{"ok": true, ...}` with whatever the handler returned, or
 `{"ok": false, "error": "..."}`. Malformed JSON, an unknown `cmd`, a bad field,
@@ -22,6 +24,16 @@ shows; every key optional, unknown keys shown as they are):
      "pose": [x, y, theta], "cov": [[3x3]], "goal": [x, y] | null,
      "distance_to_goal": 3.2 | null,
      "boards": {"cb405": {"ok": true, "failures_in_a_row": 0, ...}, "pic": {...}}}
+
+After `subscribe` (answered `{"ok": true, "subscribed": true}`) the connection
+gets the latest status frame at once and then one line per cycle, each the
+status reply with `"stream": "status"` added (requests may still be sent on it;
+their replies carry no `stream` key). The cycle thread hands a frame over with
+`publish(frame)`, which only stores a reference and wakes the serving thread:
+that thread encodes the frame once and queues it for every subscriber whose
+unsent output is under `_MAX_STREAM_BACKLOG_BYTES`; a subscriber that reads
+too slowly skips frames (`frames_dropped` counts them), so no subscriber
+can hold up the cycle or grow the daemon's memory.
 
 `ControlServer` runs one daemon thread with a selector: it owns the listening
 socket (bound under a temporary name, chmod-ed, then renamed into place, so it
@@ -55,6 +67,7 @@ log = structlog.get_logger(module="wheelchaird.control")
 # sun_path is 108 bytes on Linux, including the terminating NUL.
 _MAX_SOCKET_PATH_BYTES = 107
 _MAX_PENDING_REPLY_BYTES = 256 * 1024  # a client that does not read its replies is dropped
+_MAX_STREAM_BACKLOG_BYTES = 64 * 1024  # a subscriber with more unsent than this skips frames
 
 
 class ControlSettings(BaseModel):
@@ -105,11 +118,24 @@ class ResumeRequest(_Request):
     cmd: Literal["resume"]
 
 
+class MapRequest(_Request):
+    """The static picture: walls, polygons, the chair's footprint and sensor mounts."""
+
+    cmd: Literal["map"]
+
+
+class SubscribeRequest(_Request):
+    """Stream one status line per cycle on this connection (answered by the server itself)."""
+
+    cmd: Literal["subscribe"]
+
+
 Request = Annotated[
-    StatusRequest | PoseRequest | GotoRequest | StopRequest | ManualRequest | ResumeRequest,
+    StatusRequest | PoseRequest | GotoRequest | StopRequest | ManualRequest | ResumeRequest
+    | MapRequest | SubscribeRequest,
     Field(discriminator="cmd"),
 ]
-COMMANDS = ("status", "pose", "goto", "stop", "manual", "resume")
+COMMANDS = ("status", "pose", "goto", "stop", "manual", "resume", "map", "subscribe")
 _REQUEST = TypeAdapter(Request)
 
 Handler = Callable[[Request], dict[str, Any]]
@@ -160,6 +186,20 @@ def parse_request(line: bytes | str) -> Request:
         raise RequestError(_describe(err)) from None
 
 
+def _is_subscribe(line: bytes) -> bool:
+    """Whether a line is a valid `subscribe` request (the server answers those itself)."""
+    if b"subscribe" not in line:
+        return False
+    try:
+        return parse_request(line).cmd == "subscribe"
+    except RequestError:
+        return False
+
+
+def _stream_line(frame: dict[str, Any]) -> bytes:
+    return encode_reply({**frame, "stream": "status"})
+
+
 def error_reply(message: str) -> dict[str, Any]:
     return {"ok": False, "error": message}
 
@@ -176,6 +216,7 @@ class _Client:
     inbuf: bytearray = field(default_factory=bytearray)
     outbuf: bytearray = field(default_factory=bytearray)
     closing: bool = False  # no more reading; close once outbuf is sent
+    subscribed: bool = False  # gets the status stream (and is never idle, see harden-view)
 
 
 def _peer_credentials(sock: socket.socket) -> dict[str, int] | None:
@@ -206,6 +247,10 @@ class ControlServer:
         self._closed = False
         self.requests_served = 0
         self.errors_replied = 0
+        self.frames_dropped = 0  # stream frames skipped for subscribers that read too slowly
+        self._latest: dict[str, Any] | None = None
+        self._pub_r: socket.socket | None = None
+        self._pub_w: socket.socket | None = None
 
     # ---- setting up -------------------------------------------------------------------
     def _check_path(self) -> None:
@@ -267,9 +312,13 @@ class ControlServer:
             self._inode = (info.st_dev, info.st_ino)
             self._wake_r, self._wake_w = socket.socketpair()
             self._wake_r.setblocking(False)
+            self._pub_r, self._pub_w = socket.socketpair()
+            self._pub_r.setblocking(False)
+            self._pub_w.setblocking(False)
             self._selector = selectors.DefaultSelector()
             self._selector.register(listener, selectors.EVENT_READ, "listen")
             self._selector.register(self._wake_r, selectors.EVENT_READ, "wake")
+            self._selector.register(self._pub_r, selectors.EVENT_READ, "publish")
             self._thread = threading.Thread(target=self._run, name="wheelchaird-control", daemon=True)
             self._thread.start()
         log.info("control_listening", socket=str(self.path), mode=oct(self.settings.mode))
@@ -289,6 +338,8 @@ class ControlServer:
                         return
                     if key.data == "listen":
                         self._accept()
+                    elif key.data == "publish":
+                        self._broadcast()
                     else:
                         self._service(key.data, mask)
         except Exception:
@@ -361,7 +412,65 @@ class ControlServer:
         client.closing = True
 
     def _answer(self, client: _Client, line: bytes) -> None:
+        if _is_subscribe(line):
+            self._subscribe(client)
+            return
         self._queue(client, self.reply_for(line, client.peer))
+
+    # ---- the status stream ------------------------------------------------------------
+    def publish(self, frame: dict[str, Any]) -> None:
+        """Hand the latest status frame to the subscribers (any thread; never blocks).
+
+        Only a reference is stored (the caller must not change the dict
+        afterwards) and one byte written to a non-blocking socket pair; a full
+        pair means a wake-up is already pending, which will take this frame.
+        """
+        self._latest = frame
+        w = self._pub_w
+        if w is None or self._closed:
+            return
+        try:
+            w.send(b"p")
+        except (BlockingIOError, InterruptedError):
+            pass
+        except OSError:  # closed under us by close(): nobody to tell
+            pass
+
+    def _subscribe(self, client: _Client) -> None:
+        log.info("control_request", request={"cmd": "subscribe"}, peer=client.peer)
+        self.requests_served += 1
+        client.subscribed = True
+        self._queue(client, {"ok": True, "subscribed": True})
+        latest = self._latest
+        if latest is not None:
+            client.outbuf += _stream_line(latest)
+
+    def _broadcast(self) -> None:
+        assert self._pub_r is not None
+        try:
+            while self._pub_r.recv(4096):
+                pass
+        except (BlockingIOError, InterruptedError):
+            pass
+        frame = self._latest
+        subscribers = [c for c in self._clients.values() if c.subscribed and not c.closing]
+        if frame is None or not subscribers:
+            return
+        try:
+            data = _stream_line(frame)
+        except (TypeError, ValueError) as err:
+            log.error("control_frame_unserialisable", error=str(err))
+            return
+        for client in subscribers:
+            if len(client.outbuf) > _MAX_STREAM_BACKLOG_BYTES:
+                self.frames_dropped += 1
+                continue
+            client.outbuf += data
+            try:
+                self._flush(client)
+            except OSError as err:
+                log.debug("control_client_error", error=str(err), peer=client.peer)
+                self._drop(client)
 
     def reply_for(self, line: bytes, peer: dict[str, int] | None = None) -> dict[str, Any]:
         """The reply to one request line (parsing, the handler, errors); never raises."""
@@ -450,7 +559,7 @@ class ControlServer:
                 self._drop(client)
         if self._selector is not None:
             self._selector.close()
-        for sock in (self._listener, self._wake_r, self._wake_w):
+        for sock in (self._listener, self._wake_r, self._wake_w, self._pub_r, self._pub_w):
             if sock is not None:
                 sock.close()
         if self._inode is not None:

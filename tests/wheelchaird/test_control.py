@@ -112,7 +112,9 @@ def test_parse_every_request_kind() -> None:
     assert parse_request('{"cmd": "goto", "x": 2.0, "y": 0}') == GotoRequest(cmd="goto", x=2.0, y=0.0)
     for cmd in ("stop", "manual", "resume"):
         assert parse_request(json.dumps({"cmd": cmd}).encode()).cmd == cmd
-    assert COMMANDS == ("status", "pose", "goto", "stop", "manual", "resume")
+    assert parse_request(b'{"cmd": "map"}').cmd == "map"
+    assert parse_request(b'{"cmd": "subscribe"}').cmd == "subscribe"
+    assert COMMANDS == ("status", "pose", "goto", "stop", "manual", "resume", "map", "subscribe")
 
 
 @pytest.mark.parametrize(
@@ -169,7 +171,10 @@ def test_every_request_kind_reaches_the_handler(client: Client, handler: Recorde
     assert client.ask({"cmd": "goto", "x": 2.0, "y": 0.0}) == {"ok": True, "cmd": "goto"}
     for cmd in ("stop", "manual", "resume"):
         assert client.ask({"cmd": cmd}) == {"ok": True, "cmd": cmd}
-    assert [r.cmd for r in handler.requests] == list(COMMANDS)
+    assert client.ask({"cmd": "map"}) == {"ok": True, "cmd": "map"}
+    # subscribe is the server's own (it streams), the handler never sees it
+    assert client.ask({"cmd": "subscribe"}) == {"ok": True, "subscribed": True}
+    assert [r.cmd for r in handler.requests] == [c for c in COMMANDS if c != "subscribe"]
     assert handler.requests[1] == PoseRequest(cmd="pose", x=1.0, y=2.0, theta=0.5)
 
 
