@@ -1,6 +1,7 @@
 """The control interface: a Unix socket, one JSON request a line in, one JSON reply a line out.
 
-Requests (validated with pydantic; numbers must be finite, extra fields are refused):
+Requests (validated with pydantic; numbers must be finite and physically sane: x and y
+within +-1000 m, theta within +-2 pi rad; extra fields are refused):
 
     {"cmd": "status"}
     {"cmd": "pose", "x": -6.0, "y": -5.0, "theta": 3.14159}   where the chair stands now
@@ -16,6 +17,10 @@ Replies: `{"ok": true, ...}` with whatever the handler returned, or
 a handler that refuses (raises `Refused`) or fails, all get an error reply and
 the server carries on; a line longer than `max_line_bytes` gets an error reply
 and the connection is dropped (the rest of it cannot be trusted to be framed).
+A client that sends nothing for `idle_timeout_s` (and is not subscribed to a
+stream) gets a last error line and is closed, so idle connections cannot lock
+the caregiver out; beyond `max_clients`, one more connection is taken from a
+`wheelchairctl` process (SO_PEERCRED names its pid, /proc its command).
 
 The `status` reply the daemon's handler gives (what `wheelchairctl status`
 shows; every key optional, unknown keys shown as they are):
@@ -23,7 +28,7 @@ shows; every key optional, unknown keys shown as they are):
     {"ok": true, "mode": "seek", "reason": null, "t": 12.0, "k": 12,
      "pose": [x, y, theta], "cov": [[3x3]], "goal": [x, y] | null,
      "distance_to_goal": 3.2 | null,
-     "boards": {"cb405": {"ok": true, "failures_in_a_row": 0, ...}, "pic": {...}}}
+     "boards": {"cb405": {"health": "ok", "failures_in_a_row": 0, ...}, "pic": {...}}}
 
 After `subscribe` (answered `{"ok": true, "subscribed": true}`) the connection
 gets the latest status frame at once and then one line per cycle, each the
@@ -45,6 +50,7 @@ and calls the handler from that thread: the handler must be thread-safe.
 from __future__ import annotations
 
 import json
+import math
 import os
 import selectors
 import socket
@@ -58,8 +64,9 @@ from types import TracebackType
 from typing import Annotated, Any, Literal
 
 import structlog
-from pydantic import BaseModel, ConfigDict, Field, FiniteFloat, TypeAdapter, ValidationError
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, FiniteFloat, TypeAdapter, ValidationError
 
+from wheelchaird.clock import Clock, MonotonicClock
 from wheelchaird.telemetry import to_json_value
 
 log = structlog.get_logger(module="wheelchaird.control")
@@ -68,6 +75,12 @@ log = structlog.get_logger(module="wheelchaird.control")
 _MAX_SOCKET_PATH_BYTES = 107
 _MAX_PENDING_REPLY_BYTES = 256 * 1024  # a client that does not read its replies is dropped
 _MAX_STREAM_BACKLOG_BYTES = 64 * 1024  # a subscriber with more unsent than this skips frames
+# Largest |x|, |y| a request may name (m): beyond any building the chair drives in.
+MAX_COORDINATE_M = 1000.0
+# Largest |theta| a pose may give (rad): one turn either way.
+MAX_HEADING_RAD = 2.0 * math.pi
+# Longest the serving thread sleeps, so idle clients are closed on time (s).
+_IDLE_CHECK_S = 1.0
 
 
 class ControlSettings(BaseModel):
@@ -79,6 +92,25 @@ class ControlSettings(BaseModel):
     mode: int = Field(default=0o660, ge=0, le=0o777, description="socket file permissions")
     max_clients: int = Field(default=8, ge=1, le=1024, description="connections served at once")
     max_line_bytes: int = Field(default=4096, ge=64, description="longest request line accepted")
+    idle_timeout_s: float = Field(
+        default=5.0, gt=0.0, le=3600.0, description="a client sending nothing this long is closed (s)"
+    )
+
+
+def _coordinate(value: float) -> float:
+    if abs(value) > MAX_COORDINATE_M:
+        raise ValueError(f"{value:g} m is out of range (at most {MAX_COORDINATE_M:g} m from the map's origin)")
+    return value
+
+
+def _heading(value: float) -> float:
+    if abs(value) > MAX_HEADING_RAD:
+        raise ValueError(f"{value:g} rad is out of range (at most one turn, {MAX_HEADING_RAD:.4f} rad, either way)")
+    return value
+
+
+Coordinate = Annotated[FiniteFloat, AfterValidator(_coordinate)]
+Heading = Annotated[FiniteFloat, AfterValidator(_heading)]
 
 
 class _Request(BaseModel):
@@ -93,17 +125,17 @@ class PoseRequest(_Request):
     """Where the chair stands now (world frame, m and rad): the EKF restarts from it."""
 
     cmd: Literal["pose"]
-    x: FiniteFloat
-    y: FiniteFloat
-    theta: FiniteFloat
+    x: Coordinate
+    y: Coordinate
+    theta: Heading
 
 
 class GotoRequest(_Request):
     """Drive to (x, y), metres in the world frame."""
 
     cmd: Literal["goto"]
-    x: FiniteFloat
-    y: FiniteFloat
+    x: Coordinate
+    y: Coordinate
 
 
 class StopRequest(_Request):
@@ -166,6 +198,10 @@ def _describe(err: ValidationError) -> str:
             problems.append(f"missing 'cmd' (one of {', '.join(COMMANDS)})")
         elif kind in ("model_attributes_type", "dict_type", "model_type"):
             problems.append("a request must be a JSON object")
+        elif kind == "value_error":
+            loc = [str(part) for part in item["loc"]]
+            why = str(item.get("ctx", {}).get("error", item["msg"]))
+            problems.append(f"{loc[0]}: field {'.'.join(loc[1:])!r}: {why}")
         else:
             loc = [str(part) for part in item["loc"]]
             where = f"{loc[0]}: field {'.'.join(loc[1:])!r}" if len(loc) > 1 else ".".join(loc)
@@ -216,7 +252,9 @@ class _Client:
     inbuf: bytearray = field(default_factory=bytearray)
     outbuf: bytearray = field(default_factory=bytearray)
     closing: bool = False  # no more reading; close once outbuf is sent
-    subscribed: bool = False  # gets the status stream (and is never idle, see harden-view)
+    last_request_s: float = 0.0  # when it connected or last sent a request line (the server's clock)
+    subscribed: bool = False  # a stream client being written to is never idle
+    reserved: bool = False  # took the slot kept for wheelchairctl
 
 
 def _peer_credentials(sock: socket.socket) -> dict[str, int] | None:
@@ -229,12 +267,26 @@ def _peer_credentials(sock: socket.socket) -> dict[str, int] | None:
     return {"pid": pid, "uid": uid, "gid": gid}
 
 
+def is_wheelchairctl(peer: dict[str, int] | None) -> bool:
+    """Whether the peer process is `wheelchairctl` (its /proc command line names it)."""
+    if peer is None or peer.get("pid", 0) <= 0:
+        return False
+    try:
+        with open(f"/proc/{peer['pid']}/cmdline", "rb") as handle:
+            argv = handle.read(4096).split(b"\0")
+    except OSError:
+        return False
+    words = [os.path.basename(a) for a in argv[:2]] + argv[1:3]
+    return b"wheelchairctl" in words or b"wheelchaird.ctl" in words
+
+
 class ControlServer:
     """Serves the control socket from a daemon thread; `start()` binds, `close()` removes it."""
 
-    def __init__(self, settings: ControlSettings, handler: Handler) -> None:
+    def __init__(self, settings: ControlSettings, handler: Handler, clock: Clock | None = None) -> None:
         self.settings = settings
         self.handler = handler
+        self.clock = clock or MonotonicClock()
         self.path = Path(settings.socket)
         self._listener: socket.socket | None = None
         self._inode: tuple[int, int] | None = None
@@ -251,6 +303,7 @@ class ControlServer:
         self._latest: dict[str, Any] | None = None
         self._pub_r: socket.socket | None = None
         self._pub_w: socket.socket | None = None
+        self.idle_closed = 0
 
     # ---- setting up -------------------------------------------------------------------
     def _check_path(self) -> None:
@@ -333,7 +386,7 @@ class ControlServer:
         assert self._selector is not None
         try:
             while True:
-                for key, mask in self._selector.select():
+                for key, mask in self._selector.select(_IDLE_CHECK_S):
                     if key.data == "wake":
                         return
                     if key.data == "listen":
@@ -342,6 +395,7 @@ class ControlServer:
                         self._broadcast()
                     else:
                         self._service(key.data, mask)
+                self._close_idle()
         except Exception:
             log.exception("control_server_crashed")
             raise
@@ -357,8 +411,13 @@ class ControlServer:
                 log.warning("control_accept_failed", error=str(err))
                 return
             conn.setblocking(False)
-            client = _Client(conn, _peer_credentials(conn))
-            if len(self._clients) >= self.settings.max_clients:
+            client = _Client(conn, _peer_credentials(conn), last_request_s=self.clock.now())
+            ordinary = sum(1 for c in self._clients.values() if not c.reserved)
+            if ordinary >= self.settings.max_clients:
+                # the caregiver's wheelchairctl still gets in while others hold every slot
+                if not any(c.reserved for c in self._clients.values()) and is_wheelchairctl(client.peer):
+                    client.reserved = True
+            if ordinary >= self.settings.max_clients and not client.reserved:
                 log.warning("control_client_rejected", reason="too many clients", peer=client.peer)
                 try:
                     conn.send(encode_reply(error_reply(f"too many clients (at most {self.settings.max_clients})")))
@@ -368,6 +427,22 @@ class ControlServer:
                 continue
             self._clients[conn] = client
             self._selector.register(conn, selectors.EVENT_READ, client)
+
+    def _close_idle(self) -> None:
+        """Close the clients that sent nothing for idle_timeout_s (a subscribed one is not idle)."""
+        limit = self.settings.idle_timeout_s
+        now = self.clock.now()
+        for client in list(self._clients.values()):
+            if client.subscribed or client.closing or now - client.last_request_s <= limit:
+                continue
+            log.info("control_client_rejected", reason="idle", idle_s=round(now - client.last_request_s, 1), peer=client.peer)
+            self.idle_closed += 1
+            self._queue(client, error_reply(f"idle for more than {limit:g} s; closing the connection"))
+            client.closing = True
+            try:
+                self._flush(client)
+            except OSError:
+                self._drop(client)
 
     def _service(self, client: _Client, mask: int) -> None:
         try:
@@ -388,6 +463,8 @@ class ControlServer:
             client.closing = True
             return
         client.inbuf += data
+        if b"\n" in data:
+            client.last_request_s = self.clock.now()
         limit = self.settings.max_line_bytes
         while not client.closing:
             end = client.inbuf.find(b"\n")
@@ -402,6 +479,7 @@ class ControlServer:
                 return
             if line.strip():
                 self._answer(client, line)
+                client.last_request_s = self.clock.now()  # idle counts from the reply, not the request
 
     def _too_long(self, client: _Client) -> None:
         limit = self.settings.max_line_bytes

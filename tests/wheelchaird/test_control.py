@@ -390,3 +390,104 @@ def test_commands_are_logged_with_who_sent_them(client: Client) -> None:
     assert [e["event"] for e in events] == ["control_request", "control_bad_request"]
     assert events[0]["request"] == {"cmd": "goto", "x": 1.0, "y": 2.0}
     assert events[0]["peer"]["uid"] == os.getuid() and events[0]["peer"]["pid"] == os.getpid()
+
+
+# ---- idle clients, the wheelchairctl slot, sane numbers (issue 12 items 4, 5) -----------
+
+
+class SteppedClock:
+    """A clock the test moves by hand: idleness without waiting for it."""
+
+    def __init__(self) -> None:
+        self.t = 0.0
+
+    def now(self) -> float:
+        return self.t
+
+    def sleep_until(self, t: float) -> None:
+        self.t = max(self.t, t)
+
+
+def _wait_for(predicate: Any, limit_s: float = 10.0) -> bool:
+    deadline = time.monotonic() + limit_s
+    while not predicate():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.02)
+    return True
+
+
+def test_an_idle_client_is_closed_and_a_busy_or_subscribed_one_is_not(sock_path: str, handler: Recorder) -> None:
+    clock = SteppedClock()
+    with ControlServer(ControlSettings(socket=sock_path, max_clients=8, idle_timeout_s=5.0), handler, clock) as srv:
+        idle, busy, stream = Client(sock_path), Client(sock_path), Client(sock_path)
+        assert idle.ask({"cmd": "status"})["ok"] is True  # type: ignore[index]
+        assert stream.ask({"cmd": "subscribe"}) == {"ok": True, "subscribed": True}
+        assert _wait_for(lambda: len(srv._clients) == 3)
+        clock.t = 4.0
+        assert busy.ask({"cmd": "status"})["ok"] is True  # type: ignore[index]
+        clock.t = 5.5  # idle and stream 5.5 s since their last request, busy 1.5 s
+        reply = idle.reply()
+        assert reply is not None and reply["ok"] is False and "idle for more than 5 s" in reply["error"]
+        assert idle.reply() is None  # and closed
+        assert srv.idle_closed == 1
+        assert busy.ask({"cmd": "status"})["ok"] is True  # type: ignore[index]
+        assert stream.ask({"cmd": "status"})["ok"] is True  # type: ignore[index]
+        for c in (idle, busy, stream):
+            c.close()
+
+
+def test_idle_clients_do_not_lock_the_caregiver_out(sock_path: str, handler: Recorder) -> None:
+    clock = SteppedClock()
+    with ControlServer(ControlSettings(socket=sock_path, max_clients=2, idle_timeout_s=5.0), handler, clock):
+        squatters = [Client(sock_path), Client(sock_path)]
+        for s in squatters:
+            assert s.ask({"cmd": "status"})["ok"] is True  # type: ignore[index]
+        locked_out = Client(sock_path).reply()
+        assert locked_out is not None and "too many clients" in locked_out["error"]
+        clock.t = 6.0
+        for s in squatters:  # the server closes them within a second of their going idle
+            assert s.reply()["ok"] is False  # type: ignore[index]
+            assert s.reply() is None
+        late = Client(sock_path)
+        assert late.ask({"cmd": "status"})["ok"] is True  # type: ignore[index]
+        late.close()
+
+
+def test_one_slot_is_kept_for_wheelchairctl(sock_path: str, handler: Recorder, tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    with ControlServer(ControlSettings(socket=sock_path, max_clients=2, idle_timeout_s=600.0), handler):
+        squatters = [Client(sock_path), Client(sock_path)]
+        for s in squatters:
+            assert s.ask({"cmd": "status"})["ok"] is True  # type: ignore[index]
+        other = Client(sock_path).reply()
+        assert other is not None and "too many clients" in other["error"]
+        ctl = Path(sys.executable).with_name("wheelchairctl")
+        done = subprocess.run(
+            [str(ctl), "--socket", sock_path, "--json", "status"], capture_output=True, text=True, timeout=60
+        )
+        assert done.returncode == 0, done.stderr
+        assert json.loads(done.stdout)["ok"] is True
+        for s in squatters:
+            s.close()
+
+
+@pytest.mark.parametrize(
+    ("request_", "field_", "why"),
+    [
+        ({"cmd": "pose", "x": 1.0, "y": 1.0, "theta": 1e300}, "theta", "out of range"),
+        ({"cmd": "pose", "x": 1.0, "y": 1.0, "theta": -7.0}, "theta", "at most one turn"),
+        ({"cmd": "pose", "x": 1e6, "y": 1.0, "theta": 0.0}, "x", "out of range"),
+        ({"cmd": "goto", "x": 0.0, "y": -5e4}, "y", "at most 1000 m"),
+    ],
+)
+def test_numbers_out_of_physical_range_are_refused_with_a_reason(
+    client: Client, handler: Recorder, request_: dict[str, Any], field_: str, why: str
+) -> None:
+    reply = client.ask(request_)
+    assert reply is not None and reply["ok"] is False
+    assert f"field {field_!r}" in reply["error"] and why in reply["error"], reply
+    assert handler.requests == []  # never reached the daemon
+    assert client.ask({"cmd": "pose", "x": 999.0, "y": -999.0, "theta": -6.28})["ok"] is True  # type: ignore[index]
