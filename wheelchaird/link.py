@@ -24,6 +24,12 @@ from typing import Any
 
 import serial
 
+try:  # POSIX: pyserial's posix port lets termios.error (not an OSError) through
+    from termios import error as _TermiosError
+except ImportError:  # pragma: no cover - not POSIX
+    class _TermiosError(Exception):  # type: ignore[no-redef]
+        pass
+
 from firmware_protocol.errors import ProtocolError
 from firmware_protocol.frames import (
     ExceptionResponse,
@@ -41,6 +47,9 @@ _MIN_REPLY_BYTES = 5
 # Tries of one transaction at most, per retry allowed (garbled replies are retried at once, so a
 # transaction's time budget may hold several tries per timeout; this bounds them anyway).
 _TRIES_PER_RETRY = 4
+# What a port that went away may raise: pyserial's SerialException (of any kind), an OSError
+# (EIO from a closed pty, ENODEV from an unplugged adapter) or termios.error (tcflush, tcsetattr).
+PORT_ERRORS: tuple[type[BaseException], ...] = (serial.SerialException, OSError, _TermiosError)
 # Empty reads in a row at one instant of the clock before a try gives up: a lock-step clock that
 # does not move would otherwise spin here for ever (a real port's read blocks for its timeout).
 _MAX_READS_AT_ONE_INSTANT = 1000
@@ -94,6 +103,14 @@ class LinkCounters:
     retries: int = 0
     lost: int = 0
     consecutive_failures: int = 0  # transactions in a row that ended in an error other than BoardException
+
+
+def _describe(exc: BaseException) -> str:
+    """An OS-level error in words: termios.error and OSError carry (errno, text)."""
+    args = getattr(exc, "args", ())
+    if len(args) == 2 and isinstance(args[0], int) and isinstance(args[1], str):
+        return f"{args[1]} (errno {args[0]})"
+    return str(exc) or type(exc).__name__
 
 
 def expected_reply_bytes(request: object) -> int:
@@ -166,9 +183,16 @@ class BoardLink:
                 timeout=self.timeout_s,
                 write_timeout=self.timeout_s,
             )
+        except _TermiosError as exc:  # the port exists but refuses the line settings
+            self._port = None
+            raise LinkLost(
+                self.name,
+                f"cannot set {self.url} to {self.baudrate} baud, parity {self.parity}, 8 data bits, 1 stop bit: "
+                f"{_describe(exc)} (a pseudo-terminal takes no parity: parity = \"N\" for a pty)",
+            ) from exc
         except (serial.SerialException, OSError, ValueError) as exc:
             self._port = None
-            raise LinkLost(self.name, f"cannot open {self.url}: {exc}") from exc
+            raise LinkLost(self.name, f"cannot open {self.url}: {_describe(exc)}") from exc
 
     def reopen(self) -> None:
         """Close whatever is left of the port and open it again (raises LinkLost if still gone).
@@ -182,7 +206,7 @@ class BoardLink:
         if port is not None:
             try:
                 port.close()
-            except (serial.SerialException, OSError):
+            except PORT_ERRORS:
                 pass
 
     @property
@@ -198,7 +222,7 @@ class BoardLink:
     def _lose(self, exc: BaseException) -> LinkLost:
         self.counters.lost += 1
         self.close()
-        return LinkLost(self.name, f"port {self.url} lost: {exc}")
+        return LinkLost(self.name, f"port {self.url} lost: {_describe(exc)}")
 
     # ----- health
     @property
@@ -244,7 +268,7 @@ class BoardLink:
         try:
             self._port.reset_input_buffer()
             self._port.write(raw)
-        except (serial.SerialException, OSError) as exc:
+        except PORT_ERRORS as exc:
             raise self._lose(exc) from exc
         self.counters.requests += 1
         if number > 0:
@@ -313,7 +337,7 @@ class BoardLink:
                         )
         except LinkError:
             raise  # LinkTimeout is an OSError too (TimeoutError): not a lost port
-        except (serial.SerialException, OSError) as exc:
+        except PORT_ERRORS as exc:
             raise self._lose(exc) from exc
 
 

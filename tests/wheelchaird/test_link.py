@@ -274,3 +274,63 @@ def test_a_link_that_cannot_open_says_which_url() -> None:
     with running_emulator() as (emulator, name):
         with pytest.raises(LinkLost, match="sim://cb405\\?emulator=nobody"):
             BoardLink("sim://cb405?emulator=nobody", clock=emulator.daemon_clock(), name="cb405")
+
+
+@pytest.mark.skipif(not hasattr(__import__("os"), "openpty"), reason="needs ptys")
+def test_parity_a_pty_refuses_is_a_one_line_link_error_naming_the_port_and_the_setting() -> None:
+    import os
+    import termios
+    import tty
+
+    master, slave = os.openpty()
+    tty.setraw(slave, termios.TCSANOW)
+    name = os.ttyname(slave)
+    try:
+        problems = []
+        for _ in range(2):  # Linux takes PARENB on a pty's first open and refuses it (EINVAL) after
+            try:
+                BoardLink(name, parity="E", clock=MonotonicClock(), name="cb405").close()
+            except LinkLost as exc:
+                problems.append(str(exc))
+        assert problems, "a pty took parity E twice: nothing to check on this kernel"
+        assert name in problems[-1] and "parity E" in problems[-1] and "\n" not in problems[-1]
+    finally:
+        os.close(master)
+        os.close(slave)
+
+
+class _VanishingPort:
+    """A port whose every call fails the way a closed pty does in pyserial's posix port."""
+
+    def __init__(self, error: BaseException) -> None:
+        self.error = error
+        self.closed = False
+        self.timeout = 0.1
+        self.in_waiting = 0
+
+    def reset_input_buffer(self) -> None:
+        raise self.error
+
+    def write(self, data: bytes) -> int:
+        raise self.error
+
+    def read(self, n: int) -> bytes:
+        raise self.error
+
+    def close(self) -> None:
+        self.closed = True
+        raise self.error
+
+
+@pytest.mark.parametrize(
+    "error",
+    [__import__("termios").error(5, "Input/output error"), OSError(5, "Input/output error"),
+     __import__("serial").SerialException("device reports readiness to read but returned no data"),
+     __import__("serial").PortNotOpenError()],
+)
+def test_every_way_a_port_vanishes_is_link_lost(error: BaseException) -> None:
+    link = BoardLink("/dev/does-not-matter", clock=MonotonicClock(), name="pic", open_now=False)
+    link._port = _VanishingPort(error)  # what serial_for_url returned before the adapter went
+    with pytest.raises(LinkLost, match="pic: port /dev/does-not-matter lost"):
+        link.transact(read_pic_inputs_request())
+    assert not link.is_open and link.health == LinkHealth.LOST and link.counters.lost == 1
