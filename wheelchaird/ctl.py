@@ -143,13 +143,47 @@ def _num(value: Any, fmt: str = ".3f") -> str:
     return format(value, fmt) if isinstance(value, (int, float)) and value is not None else "?"
 
 
+# A board's link counters worth a word when they are not zero (requests and replies always grow).
+_BOARD_TROUBLE = ("timeouts", "crc_errors", "mismatches", "exceptions", "retries", "lost")
+
+
+def _short(value: Any) -> str:
+    """A value the status does not lay out specially, compactly: floats rounded, lists inline."""
+    if isinstance(value, bool) or value is None:
+        return str(value).lower() if isinstance(value, bool) else "none"
+    if isinstance(value, float):
+        return f"{value:.3f}".rstrip("0").rstrip(".") if math.isfinite(value) else str(value)
+    if isinstance(value, (list, tuple)):
+        return "(" + ", ".join(_short(v) for v in value) + ")"
+    if isinstance(value, dict):
+        return ", ".join(f"{k}={_short(v)}" for k, v in value.items())
+    return str(value)
+
+
+def _board_line(name: str, health: Any) -> str:
+    if not isinstance(health, dict):
+        return f"board     {name}: {health}"
+    # the daemon's link summary says "ok", "degraded" or "lost" under "health"
+    state = str(health.get("health", "?"))
+    state = state.upper() if state == "lost" else state
+    details = []
+    for key in ("failures_in_a_row", *_BOARD_TROUBLE):
+        if isinstance(health.get(key), int) and health[key] > 0:
+            details.append(f"{key}={health[key]}")
+    return f"board     {name}: {state}" + (f" ({', '.join(details)})" if details else "")
+
+
 def format_status(reply: dict[str, Any]) -> str:
     """The status reply as a few readable lines; fields the daemon left out are skipped."""
-    shown = {"ok", "mode", "reason", "pose", "cov", "goal", "distance_to_goal", "boards"}
+    shown = {"ok", "mode", "reason", "pose", "cov", "goal", "distance_to_goal", "boards", "t", "k", "odom"}
     lines = []
     mode = reply.get("mode", "?")
     reason = reply.get("reason")
     lines.append(f"mode      {mode}" + (f"  ({reason})" if reason else ""))
+    t = reply.get("t")
+    if isinstance(t, (int, float)):
+        k = reply.get("k")
+        lines.append(f"t         {t:.1f} s" + (f"  (cycle {k})" if isinstance(k, int) else ""))
     pose = reply.get("pose")
     if isinstance(pose, list) and len(pose) == 3:
         theta = pose[2]
@@ -173,21 +207,26 @@ def format_status(reply: dict[str, Any]) -> str:
     boards = reply.get("boards")
     if isinstance(boards, dict):
         for name, health in boards.items():
-            if isinstance(health, dict):
-                # the daemon's link summary says "ok", "degraded" or "lost" under "health"
-                state = str(health.get("health", "?"))
-                state = state.upper() if state == "lost" else state
-                details = ", ".join(f"{k}={v}" for k, v in health.items() if k not in ("health", "name"))
-                lines.append(f"board     {name}: {state}" + (f" ({details})" if details else ""))
-            else:
-                lines.append(f"board     {name}: {health}")
+            lines.append(_board_line(name, health))
     for key, value in reply.items():
-        if key not in shown:
-            lines.append(f"{key:<9} {value}")
+        if key in shown or value is None or value == [] or value == {}:
+            continue
+        lines.append(f"{key:<9} {_short(value)}")
     return "\n".join(lines)
 
 
 def main(argv: Sequence[str] | None = None, stdout: TextIO | None = None, stderr: TextIO | None = None) -> int:
+    try:
+        return _main(argv, stdout, stderr)
+    except BrokenPipeError:
+        # `wheelchairctl status | head -1`: the reader left; not an error of ours. Point stdout
+        # at /dev/null so the interpreter's last flush does not raise again.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 0
+
+
+def _main(argv: Sequence[str] | None, stdout: TextIO | None, stderr: TextIO | None) -> int:
     out = sys.stdout if stdout is None else stdout
     err = sys.stderr if stderr is None else stderr
     args = _parser().parse_args(argv)
@@ -205,6 +244,7 @@ def main(argv: Sequence[str] | None = None, stdout: TextIO | None = None, stderr
     else:
         extra = {k: v for k, v in reply.items() if k != "ok"}
         print("ok" + ("  " + json.dumps(extra) if extra else ""), file=out)
+    out.flush()  # here, where a closed pipe is caught, not at the interpreter's exit
     if not reply.get("ok"):
         print(f"wheelchairctl: {args.cmd} refused: {reply.get('error', 'no reason given')}", file=err)
         return 1

@@ -195,3 +195,44 @@ def test_status_with_nulls_and_missing_fields_still_prints() -> None:
     assert "σx=? m" in text and "σy=? m" in text and "σθ=?" in text
     assert "goal      none" in text
     assert ctl.format_status({"ok": True}) == "mode      ?"
+
+
+def test_status_is_short_and_rounded_with_the_daemons_whole_reply() -> None:
+    """The daemon's reply as it is (link summaries with every counter, warnings, raw floats)."""
+    board = {"name": "cb405", "url": "/dev/wheelchair-cb405", "health": "degraded", "requests": 123456,
+             "replies": 123400, "timeouts": 50, "crc_errors": 6, "mismatches": 0, "exceptions": 0,
+             "retries": 56, "lost": 0, "consecutive_failures": 0, "failures_in_a_row": 0}
+    text = ctl.format_status(
+        {"ok": True, "mode": "seek", "reason": None, "goal": [2.0, 0.0], "warnings": [],
+         "t": 5.887271739000084, "k": 5, "pose": [1.23456789, -0.000123, 0.5], "odom": [1.2345678, 0.0, 0.5],
+         "cov": [[0.0004, 0, 0], [0, 0.0004, 0], [0, 0, 0.0001]], "distance_to_goal": 0.76543219,
+         "boards": {"cb405": board, "pic": {**board, "name": "pic", "health": "ok", "timeouts": 0,
+                                            "crc_errors": 0, "retries": 0}},
+         "localisation": "sure", "overruns": 0, "stage_ms": {"poll": 12.345678, "plan": 0.1}}
+    )
+    lines = text.splitlines()
+    assert max(len(line) for line in lines) <= 80, text
+    assert "t         5.9 s  (cycle 5)" in lines
+    assert "board     cb405: degraded (timeouts=50, crc_errors=6, retries=56)" in lines
+    assert "board     pic: ok" in lines
+    assert "stage_ms  poll=12.346, plan=0.1" in lines
+    assert "warnings" not in text and "5.88727" not in text and "requests" not in text
+    assert "localisation sure" in lines
+
+
+def test_a_reader_that_leaves_early_is_no_traceback(daemon: tuple[str, Daemonish]) -> None:
+    """`wheelchairctl status | head -1`: the pipe is closed before wheelchairctl writes."""
+    import os
+
+    path, _ = daemon
+    read_end, write_end = os.pipe()
+    os.close(read_end)  # `head` has read its line and gone
+    try:
+        proc = subprocess.run(
+            [sys.executable, "-m", "wheelchaird.ctl", "status", "--socket", path],
+            stdout=write_end, stderr=subprocess.PIPE, text=True, cwd=ROOT, timeout=60,
+        )
+    finally:
+        os.close(write_end)
+    assert "Traceback" not in proc.stderr and "BrokenPipe" not in proc.stderr, proc.stderr
+    assert proc.returncode == 0
