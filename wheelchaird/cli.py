@@ -109,6 +109,7 @@ def _control(config: DaemonConfig, daemon: Any, required: bool) -> Any:
             raise
         log.warning("control_unavailable", socket=config.control.socket, error=str(exc))
         return None
+    daemon.on_publish = server.publish  # the `subscribe` stream: one status line a cycle
     return server
 
 

@@ -66,6 +66,7 @@ from wheelchaird.modes import (
 )
 from wheelchaird.record import CycleRecord
 from wheelchaird.route import RouteFollower, RoutePlanner
+from wheelchaird.scene import describe, echo_points, map_picture
 from wheelchaird.sonar_age import fired_from, to_present
 from wheelchaird.stages import (
     Decided,
@@ -196,6 +197,10 @@ class Daemon:
         # keep that travel (a reset shows as TICK_MS going back, a delta of ~2^32 ms).
         self.odometry = Odometry(self.chair.counts_per_m, self.chair.drive.track_m, max_dt_s=MAX_ODOMETRY_GAP_S)
         self.localiser: Estimator = make_estimator(config, self.chair, self.building)
+        # what a screen draws once (the control socket's `map`), and who gets each status frame
+        self.picture = map_picture(self.building, self.chair)
+        self.on_publish: Callable[[dict[str, Any]], None] | None = None
+        self._route_drawn: tuple[Any, list[list[float]]] = (None, [])
         self.pose_known = False
         self.odom_pose: np.ndarray | None = None
         self.cb405: Cb405Client | None = None
@@ -336,6 +341,8 @@ class Daemon:
         """Run a control request on the cycle thread (at once if called from it); returns the reply."""
         if cmd == "status":
             return self.status()
+        if cmd == "map":
+            return {"ok": True, **self.picture}
         item = Request(cmd, args)
         me = threading.get_ident()
         if not self._loop_running or me == self._cycle_thread:
@@ -856,9 +863,28 @@ class Daemon:
         snap["localisation"] = "suspect" if self._was_suspect else ("sure" if self._sure_now else "unsure")
         if self.timer is not None:
             snap["overruns"] = self.timer.stats.overruns
+        self._screen_fields(snap, record)
         with self._lock:
             self._snapshot = snap
         self.last_record = record if record is not None else self.last_record
+        if self.on_publish is not None:
+            self.on_publish(snap)  # ControlServer.publish: stores a reference, never blocks
+
+    def _screen_fields(self, snap: dict[str, Any], record: CycleRecord | None) -> None:
+        """What a screen draws each cycle beyond the status: the mode in words, the echoes as world
+        points, the route, the battery, the calibration. A few dozen float operations: the route's
+        points are converted only when the planner made a new route."""
+        snap["words"] = describe(self.modes.mode, self.modes.reason, self.modes.goal)
+        snap["echoes"] = echo_points(record.pose if record is not None else None, self.chair, self.last_ranges)
+        route = self.router.route if self.router is not None and self.modes.goal is not None else None
+        if route is not self._route_drawn[0]:
+            self._route_drawn = (route, [] if route is None else route.points.tolist())
+        snap["route"] = self._route_drawn[1]
+        cb = self.last_cb405
+        if cb is not None:
+            snap["battery_v"] = cb.battery_mv / 1000.0
+            snap["battery_low"] = bool(cb.status & Cb405Status.BATTERY_LOW)
+        snap["calibration"] = record.calib if record is not None else None
 
     def status(self) -> dict[str, Any]:
         with self._lock:
