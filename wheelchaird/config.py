@@ -30,6 +30,7 @@ from wheelchaird.localisation import LocalisationSettings
 from wheelchaird.localisation.ekf import EkfParams
 from wheelchaird.route import RouteSettings
 from wheelchaird.telemetry import TelemetrySettings
+from wheelchaird.view.settings import ViewSettings
 
 __all__ = ["DaemonConfig", "load_config", "config_from_dict", "DEFAULT_CONFIG"]
 
@@ -158,6 +159,7 @@ class DaemonConfig(_Model):
     route: RouteSettings = RouteSettings()  # intermediate target points (wheelchaird/route.py)
     faults: FaultsSettings = FaultsSettings()
     start: StartSettings = StartSettings()
+    view: ViewSettings = ViewSettings()  # wheelchair-view's address (the daemon ignores it)
     source: Path | None = Field(default=None, exclude=True)
 
     _paths = field_validator("map", "chair", mode="before")(_relative)
