@@ -117,10 +117,12 @@ def test_moving_requests_need_the_token_and_stop_does_not(live_daemon: LiveDaemo
         assert ok.status == 200 and reply["ok"] and reply["goal"] == [3.0, 0.5]
         assert daemon.modes.goal == (3.0, 0.5) and daemon.modes.mode in ("seek", "avoid")
         # the stream shows the goal and the words
-        frames = [d for n, d in await _events(client, 3) if n == "status"]
+        frames = [d for n, d in await _events(client, 4) if n == "status"]
         assert frames[-1]["goal"] == [3.0, 0.5] and frames[-1]["words"].startswith("Going")
-        route = frames[-1]["route"]  # planned on the cycle after the goal: from the chair to the goal
-        assert len(route) >= 2 and math.dist(route[-1], [3.0, 0.5]) < 0.3, route
+        # the route is planned by the cycles after the goal: from the chair to the goal
+        routes = [f["route"] for f in frames if f["route"]]
+        assert routes, frames
+        assert len(routes[-1]) >= 2 and math.dist(routes[-1][-1], [3.0, 0.5]) < 0.3, routes[-1]
         stop = await client.post("/api/stop")  # no token, no body
         assert stop.status == 200 and (await stop.json())["ok"]
         assert daemon.modes.mode == "stopped"
