@@ -5,6 +5,7 @@
     wheelchair-eval plot TELEMETRY [-o FILE.png] [--scenario FILE | --map FILE]
     wheelchair-eval compare A/report.json B/report.json [--tolerance REL] [--strict]
     wheelchair-eval calibrate TELEMETRY [--skip SECONDS]
+    wheelchair-eval export TELEMETRY [-o FILE.mcap] [--map FILE]      MCAP with Foxglove schemas
 
 Exit status: 0 when every run arrived without a collision (run), or the
 command did its work; 1 when some run failed (run) or, with --strict,
@@ -136,6 +137,15 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_export(args: argparse.Namespace) -> int:
+    from wheelchaird.evaluate.export import export_mcap  # noqa: PLC0415
+
+    output = args.output or Path(args.telemetry).with_suffix(".mcap")
+    counts = export_mcap(args.telemetry, output, map_path=args.map)
+    print(f"{output}: {sum(counts.values())} messages on {len(counts)} topics")
+    return 0
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="wheelchair-eval", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -170,6 +180,12 @@ def _parser() -> argparse.ArgumentParser:
     compare.add_argument("--tolerance", type=float, default=0.02, help="relative change counted as no change")
     compare.add_argument("--strict", action="store_true", help="exit 1 when any figure of any scenario got worse")
     compare.set_defaults(func=_cmd_compare)
+
+    export = sub.add_parser("export", help="a run as MCAP with Foxglove's schemas (needs the export extra)")
+    export.add_argument("telemetry", type=Path)
+    export.add_argument("-o", "--output", type=Path, default=None, help="MCAP file (default: TELEMETRY.mcap)")
+    export.add_argument("--map", type=Path, default=None, help="the map, if the header's path does not resolve")
+    export.set_defaults(func=_cmd_export)
 
     cal = sub.add_parser("calibrate", help="eq. 19-20: sensor noise from a still recording, as config values")
     cal.add_argument("telemetry", type=Path)
