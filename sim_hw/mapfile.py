@@ -1,7 +1,9 @@
 """The emulator's reader of map files (walls and known furniture), and the one error its loaders raise.
 
 Format: ../shared/spec/scenario-and-telemetry.md, "Map". Fields this reader
-does not know are ignored (the spec lets files carry more). Everything is
+does not know are ignored (the spec lets files carry more), but one that is a
+near miss of a field the file left out (`sed = 101` where `seed` is missing,
+`goal_tolerence` for `goal_tolerance`) is a misspelling and an error naming it. Everything is
 validated before anything is returned: a bad file raises `ScenarioError`
 naming the file, the field (dotted path, e.g. ``polygons[1].points``) and
 what was wrong, and nothing half-loaded escapes.
@@ -9,6 +11,7 @@ what was wrong, and nothing half-loaded escapes.
 
 from __future__ import annotations
 
+import difflib
 import math
 import tomllib
 from pathlib import Path
@@ -88,8 +91,39 @@ def read_toml(path: Path) -> dict[str, Any]:
 M = TypeVar("M", bound=BaseModel)
 
 
+def misspelt_field(model: type[BaseModel], data: Any, prefix: str = "") -> tuple[str, str] | None:
+    """(the unknown key, the field it misspells) for the first key of `data` (and of its tables,
+    recursively) that is not a field of `model` but close to one the data leaves out, or None."""
+    if not isinstance(data, dict):
+        return None
+    fields = model.model_fields
+    for key, value in data.items():
+        if not isinstance(key, str):
+            continue
+        if key in fields:
+            sub = fields[key].annotation
+            if isinstance(sub, type) and issubclass(sub, BaseModel):
+                found = misspelt_field(sub, value, f"{prefix}{key}.")
+                if found is not None:
+                    return found
+            continue
+        missing = [name for name in fields if name not in data]
+        close = difflib.get_close_matches(key, missing, n=1, cutoff=0.75)
+        if close:
+            return prefix + key, prefix + close[0]
+    return None
+
+
+def _shown(value: Any, limit: int = 60) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 def validate_file(model: type[M], data: dict[str, Any], path: Path, tags: frozenset[str] = frozenset()) -> M:
-    """`data` validated as `model`; every pydantic complaint becomes one ScenarioError."""
+    """`data` validated as `model`; a misspelt field or the first pydantic complaint becomes one ScenarioError."""
+    typo = misspelt_field(model, data)
+    if typo is not None:
+        raise ScenarioError(path, typo[0], f"unknown field (did you mean {typo[1].rsplit('.', 1)[-1]!r}?)")
     try:
         return model.model_validate(data)
     except ValidationError as err:
@@ -97,7 +131,8 @@ def validate_file(model: type[M], data: dict[str, Any], path: Path, tags: frozen
         first = problems[0]
         more = f" (and {len(problems) - 1} more problem(s))" if len(problems) > 1 else ""
         field = dotted(tuple(first["loc"]), tags)
-        raise ScenarioError(path, field, f"{first['msg']} (got {first.get('input')!r}){more}") from None
+        got = "" if first["type"] == "missing" else f" (got {_shown(first.get('input'))})"
+        raise ScenarioError(path, field, f"{first['msg'].lower()}{got}{more}") from None
 
 
 def polygon_problem(points: tuple[Xy, ...] | list[Xy]) -> str | None:

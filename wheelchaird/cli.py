@@ -4,13 +4,16 @@
     wheelchaird fuzzy ...            (the navigation core's rule-base tools)
 
 Exit codes: 0 a clean stop (SIGTERM/SIGINT) or, emulated, arrival; 1 a
-failed run (start checks, timeout, collision, fault); 2 a bad config (nothing
-was opened).
+failed run (start checks: a board that does not answer or is not the one
+expected; emulated: timeout, collision, fault); 2 bad input (a config, chair,
+map, rule base or scenario file, or a port that does not exist; nothing was
+opened).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 from collections.abc import Sequence
@@ -33,15 +36,23 @@ log = structlog.get_logger(module="wheelchaird.cli")
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="wheelchaird",
+        usage=(
+            "wheelchaird [-h] [--config FILE] [--emulate [--fast] [--scenario FILE]] [--telemetry FILE]\n"
+            "                   [--log-level LEVEL]\n"
+            "       wheelchaird fuzzy {eval,export} ...   (`wheelchaird fuzzy --help`)"
+        ),
         description="Controller daemon of an intelligent electric wheelchair (fuzzy-EKF navigation).",
-        epilog="`wheelchaird fuzzy --help`: evaluate and export the fuzzy rule bases.",
+        epilog="`wheelchaird fuzzy --help`: evaluate and export the fuzzy rule bases. Exit status: 0 a clean "
+        "stop (SIGTERM/SIGINT) or, emulated, arrival; 1 a failed run (start checks; emulated: timeout, "
+        "collision, fault); 2 bad input (a config, chair, map, rule or scenario file, a port that does not exist).",
     )
-    p.add_argument("--config", type=Path, default=DEFAULT_CONFIG, help="daemon config (default: %(default)s)")
+    p.add_argument("--config", type=Path, default=DEFAULT_CONFIG, metavar="FILE", help="daemon config (default: %(default)s)")
     p.add_argument("--emulate", action="store_true", help="run against the in-process emulated boards (sim://)")
     p.add_argument("--fast", action="store_true", help="with --emulate: lock-step, as fast as the machine allows")
-    p.add_argument("--scenario", type=Path, help="with --emulate: the scenario to drive (default bench-straight)")
-    p.add_argument("--telemetry", type=Path, help="write JSON Lines telemetry here (overrides [telemetry] path)")
-    p.add_argument("--log-level", default="info", choices=("debug", "info", "warning", "error"))
+    p.add_argument("--scenario", type=Path, metavar="FILE", help="with --emulate: the scenario to drive (default bench-straight)")
+    p.add_argument("--telemetry", type=Path, metavar="FILE", help="write JSON Lines telemetry here (overrides [telemetry] path)")
+    p.add_argument("--log-level", default="info", choices=("debug", "info", "warning", "error"), metavar="LEVEL",
+                   help="debug, info (default), warning or error")
     return p
 
 
@@ -61,7 +72,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.scenario is not None and not args.scenario.is_file():
             raise ConfigError(f"{args.scenario}: scenario file not found")
     except ConfigError as exc:
-        print(f"wheelchaird: bad configuration:\n{exc}", file=sys.stderr)
+        print(f"wheelchaird: bad configuration: {exc}", file=sys.stderr)
         return EXIT_CONFIG
     from wheelchaird.logs import configure_logging
 
@@ -71,8 +82,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.emulate:
             return _emulate(config, args)
         return _serve(config, args)
-    except ConfigError as exc:  # a chair, map or rule file named by the config
-        print(f"wheelchaird: bad configuration:\n{exc}", file=sys.stderr)
+    except ConfigError as exc:  # a chair, map, rule or scenario file named by the config or the command
+        print(f"wheelchaird: bad configuration: {exc}", file=sys.stderr)
         return EXIT_CONFIG
 
 
@@ -120,6 +131,10 @@ def _serve(config: DaemonConfig, args: argparse.Namespace) -> int:
     from wheelchaird.daemon import Daemon, StartError
     from wheelchaird.notify import Notifier
 
+    missing = _missing_port(config, args.config)
+    if missing is not None:  # a port path that is not there: bad input, before anything is opened
+        print(f"wheelchaird: bad configuration: {missing}", file=sys.stderr)
+        return EXIT_CONFIG
     telemetry = None
     daemon = Daemon(config, MonotonicClock(), notifier=Notifier())
     server = None
@@ -155,6 +170,18 @@ def _serve(config: DaemonConfig, args: argparse.Namespace) -> int:
             telemetry.close()
 
 
+def _missing_port(config: DaemonConfig, path: Path) -> str | None:
+    """The first board whose port is a device path that does not exist, as a message; or None."""
+    for name in ("cb405", "pic"):
+        port = getattr(config.boards, name).port
+        if "://" in port:  # a pyserial URL (rfc2217://, socket://, sim://): not a path to check
+            continue
+        if not os.path.exists(port):
+            return (f"{path}: boards.{name}.port: {port} does not exist "
+                    "(is the adapter plugged in? see the udev rule in docs/deploy.md)")
+    return None
+
+
 def _chair_header(daemon: Any) -> dict[str, Any]:
     chair = daemon.chair
     return {
@@ -167,12 +194,18 @@ def _emulate(config: DaemonConfig, args: argparse.Namespace) -> int:
     """The bench: the emulator in-process, a scenario driven to its end; exit 0 on arrival."""
     from wheelchaird.emulate import EmulatedRun
 
+    run = EmulatedRun(config, args.scenario, fast=args.fast, status_out=sys.stdout)  # a bad scenario stops here
     try:
         telemetry = _telemetry(config, args.telemetry)
     except OSError as exc:
-        print(f"wheelchaird: cannot write telemetry: {exc}", file=sys.stderr)
+        run.emulator.close()
+        print(f"wheelchaird: cannot write telemetry {args.telemetry or config.telemetry.path}: {exc}", file=sys.stderr)
         return EXIT_FAILED
-    run = EmulatedRun(config, args.scenario, fast=args.fast, telemetry=telemetry, status_out=sys.stdout)
+    run.telemetry = run.daemon.telemetry = telemetry
+    if sys.stdout.isatty():  # log lines (stderr, the same terminal) wipe the live status line first
+        from wheelchaird.logs import BeforeEachWrite, configure_logging
+
+        configure_logging(args.log_level, BeforeEachWrite(sys.stderr, run.clear_status))
     server = _control(config, run.daemon, required=False)
     _install_signals(run.daemon)
     try:
@@ -184,11 +217,7 @@ def _emulate(config: DaemonConfig, args: argparse.Namespace) -> int:
             server.close()
         if telemetry is not None:
             telemetry.close()
-    cb405 = run.emulator.cb405
-    print(
-        f"{run.summary()}; cb405 MODE={cb405.mode.name} "
-        f"setpoints {cb405.holding('CMD_LEFT')}/{cb405.holding('CMD_RIGHT')} mm/s"
-    )
+    print(f"{run.summary()}; {run.boards_summary()}")
     if outcome.result == "stopped":
         return EXIT_OK  # stopped on request (a signal): a clean stop
     return outcome.exit_code

@@ -7,7 +7,13 @@ its map and goal tolerance taken from the scenario. The daemon's clock is the
 emulator's: with --fast the world runs in lock-step, as fast as the machine
 allows; otherwise in real time. The daemon is told where it stands (the truth
 plus the scenario's initial_pose_error) and where to go (the goal), then runs
-until it arrives, the time limit passes, the chair collides, or it faults.
+until it arrives, the time limit passes or the chair collides. A fault does not
+end the run: the daemon goes on cycling as it would on the chair (zero, the
+fault latched, nothing resumes by itself), so the bench shows what the boards
+do next (the CB405's watchdog stopping the wheels, a board coming back); a run
+that faulted and did not arrive ends at its time limit with result `fault`.
+A bad scenario (file, field, a start or goal the daemon refuses) is a
+`ConfigError` naming the file and the field.
 """
 
 from __future__ import annotations
@@ -20,8 +26,10 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from sim_hw.emulator import Emulator
+from sim_hw.mapfile import ScenarioError
 from wheelchaird.config import DaemonConfig
 from wheelchaird.daemon import CycleRecord, Daemon
+from wheelchaird.errors import ConfigError
 
 DEFAULT_SCENARIO = Path(__file__).resolve().parent.parent / "config" / "scenarios" / "bench-straight.toml"
 _names = itertools.count(1)
@@ -36,8 +44,8 @@ class Outcome:
     """How an emulated run ended."""
 
     result: str  # arrived | timeout | collision | fault | stopped
-    t: float
-    reason: str
+    t: float  # when the run ended
+    reason: str  # for a fault: the daemon's reason, then when it faulted
     record: CycleRecord | None
 
     @property
@@ -75,9 +83,12 @@ class EmulatedRun:
         emulator_kwargs: dict[str, Any] | None = None,
     ) -> None:
         self.scenario_path = Path(scenario) if scenario is not None else DEFAULT_SCENARIO
-        self.emulator = Emulator.from_scenario(
-            self.scenario_path, config.chair, realtime=not fast, **(emulator_kwargs or {})
-        )
+        try:
+            self.emulator = Emulator.from_scenario(
+                self.scenario_path, config.chair, realtime=not fast, **(emulator_kwargs or {})
+            )
+        except ScenarioError as exc:  # names the file and the field: bad input, not a crash
+            raise ConfigError(str(exc)) from None
         self.name = f"wheelchaird-{next(_names)}"
         self.emulator.register(self.name)
         self.config = emulated_config(config, self.emulator, self.name)
@@ -94,6 +105,8 @@ class EmulatedRun:
         self.goal = (float(spec.goal.x), float(spec.goal.y))
         self.time_limit_s = float(spec.time_limit)
         self.outcome: Outcome | None = None
+        self.first_fault: tuple[float, str] | None = None  # when the daemon first faulted, and why
+        self._status_shown = False  # a live status line is on the terminal (log lines clear it first)
 
     def header(self) -> dict[str, Any]:
         chair = self.daemon.chair
@@ -115,21 +128,25 @@ class EmulatedRun:
         err = self.emulator.scenario.spec.noise.initial_pose_error
         reply = self.daemon.set_pose(x + err.x, y + err.y, theta + err.theta)
         if not reply["ok"]:
-            raise RuntimeError(f"scenario start pose refused: {reply['error']}")
+            raise ConfigError(f"{self.scenario_path}: start: refused by the daemon: {reply['error']}")
         if goto:
             reply = self.daemon.goto(*self.goal)
             if not reply["ok"]:
-                raise RuntimeError(f"scenario goal refused: {reply['error']}")
+                raise ConfigError(f"{self.scenario_path}: goal: refused by the daemon: {reply['error']}")
 
     def _ended(self, record: CycleRecord) -> bool:
+        if record.mode == "fault" and self.first_fault is None:
+            self.first_fault = (record.t, record.reason or "fault")
         if self.emulator.collided:
             self.outcome = Outcome("collision", record.t, f"collision at t = {self.emulator.collision_at_s:.2f} s", record)
         elif record.mode == "arrived":
             self.outcome = Outcome("arrived", record.t, "", record)
-        elif record.mode == "fault":
-            self.outcome = Outcome("fault", record.t, record.reason or "fault", record)
         elif record.t >= self.time_limit_s:
-            self.outcome = Outcome("timeout", record.t, f"time limit {self.time_limit_s:g} s", record)
+            if self.first_fault is not None:
+                at, why = self.first_fault
+                self.outcome = Outcome("fault", record.t, f"{why} (at t = {at:.1f} s)", record)
+            else:
+                self.outcome = Outcome("timeout", record.t, f"time limit {self.time_limit_s:g} s", record)
         return self.outcome is not None
 
     def run(self) -> Outcome:
@@ -146,10 +163,27 @@ class EmulatedRun:
         self.daemon.shutdown()
         if self.telemetry is not None and not self.telemetry.ended:
             self.telemetry.end(outcome.result, outcome.t, outcome.reason, collided=self.emulator.collided)
-        if self.status_out is not None and self.status_out.isatty():
+        if self._status_shown and self.status_out is not None:
             self.status_out.write("\n")
+            self._status_shown = False
         self.emulator.close()
         return outcome
+
+    def boards_summary(self) -> str:
+        """What the emulated boards hold now: the CB405's mode, setpoints, watchdog and wheels."""
+        cb405 = self.emulator.cb405
+        left, right = cb405.wheel_output()
+        text = (
+            f"cb405 MODE={cb405.mode.name} setpoints {cb405.holding('CMD_LEFT')}/{cb405.holding('CMD_RIGHT')} mm/s"
+        )
+        if cb405.watchdog_tripped:
+            text += ", watchdog tripped"
+        if self.first_fault is not None or abs(left) > 1e-9 or abs(right) > 1e-9:
+            text += f", wheels {left * 1000:.0f}/{right * 1000:.0f} mm/s"
+        if self.first_fault is not None:
+            mode = self.daemon.modes.mode
+            text += f"; daemon {mode}" + (" (latched, waits for resume)" if mode == "fault" else "")
+        return text
 
     def summary(self) -> str:
         o = self.outcome
@@ -169,12 +203,22 @@ class EmulatedRun:
         if out is None or not out.isatty():
             return
         pose = record.pose or [math.nan] * 3
-        d = math.hypot(self.goal[0] - pose[0], self.goal[1] - pose[1])
+        goal = record.goal  # the daemon's goal now (a `wheelchairctl goto` changes it), not the scenario's
+        to_go = f"to go {math.hypot(goal[0] - pose[0], goal[1] - pose[1]):5.2f} m" if goal else "no goal"
         out.write(
-            f"\r t {record.t:7.1f} s  {record.mode:8s} pose ({pose[0]:6.2f}, {pose[1]:6.2f}, {pose[2]:5.2f})"
-            f"  to go {d:5.2f} m "
+            f"\r\x1b[K t {record.t:7.1f} s  {record.mode:8s} pose ({pose[0]:6.2f}, {pose[1]:6.2f}, {pose[2]:5.2f})"
+            f"  {to_go} "
         )
         out.flush()
+        self._status_shown = True
+
+    def clear_status(self) -> None:
+        """Wipe the live status line (before a log line is written to the same terminal)."""
+        out = self.status_out
+        if self._status_shown and out is not None:
+            out.write("\r\x1b[K")
+            out.flush()
+            self._status_shown = False
 
 
 def run_scenario(

@@ -19,14 +19,20 @@ def _range(text: str) -> float | None:
     """A sonar range in metres, or 'none' for no echo."""
     if text.strip().lower() in ("none", "null", "-"):
         return None
-    value = float(text)
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"a range must be a number of metres or 'none', not {text!r}") from None
     if not math.isfinite(value) or value < 0.0:
         raise argparse.ArgumentTypeError(f"a range must be a finite number >= 0 or 'none', not {text!r}")
     return value
 
 
 def _finite(text: str) -> float:
-    value = float(text)
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
     if not math.isfinite(value):
         raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
     return value

@@ -77,6 +77,28 @@ class _PriorityPrefix:
         return f"<{priority}>" + self._json(logger, method, event)
 
 
+class BeforeEachWrite:
+    """A text stream that calls `before()` ahead of every write: `--emulate` wipes its live
+    status line so that a log line starts on a clean terminal line instead of gluing onto it."""
+
+    def __init__(self, stream: TextIO, before: Any) -> None:
+        self._stream = stream
+        self._before = before
+
+    def write(self, text: str) -> int:
+        self._before()
+        return self._stream.write(text)
+
+    def flush(self) -> None:
+        self._stream.flush()
+
+    def isatty(self) -> bool:
+        return _isatty(self._stream)
+
+    def fileno(self) -> int:
+        return self._stream.fileno()
+
+
 def configure_logging(level: str = "info", stream: TextIO | None = None, *, json: bool | None = None) -> None:
     """Route structlog to `stream` (stderr): JSON lines unless it is a terminal (or `json=` says)."""
     if level not in LEVELS:

@@ -165,3 +165,10 @@ def test_avoid_controller_and_cli_share_the_rule_base(capsys: pytest.CaptureFixt
     vd, vg = _speeds(capsys.readouterr().out)
     left, right = avoid.command(0.6, 0.4, 1.2)
     assert (vd, vg) == pytest.approx((round(right * 1000, 1), round(left * 1000, 1)))
+
+
+def test_the_exported_avoidance_names_the_papers_year(capsys: pytest.CaptureFixture[str]) -> None:
+    """Njah & Jallouli's paper is of 2015 (README, READING.md); the FLL header said 2016."""
+    assert main(["export", "avoid"]) == 0
+    out = capsys.readouterr().out
+    assert "Njah & Jallouli (2015)" in out and "2016" not in out

@@ -39,6 +39,11 @@ def _progress(stream: object) -> object:
         if m.time_to_goal_s is not None:
             what += f" in {m.time_to_goal_s:.0f} s"
         line = f"[{bar}] {done}/{total} {what}"
+        if m.result == "error":  # a bad scenario or a crash: the reason in full, on a line of its own
+            print(("\r" if tty else "") + f"{line}: {m.reason}", file=stream, flush=True)  # type: ignore[arg-type]
+            return
+        if m.result != "arrived" and m.reason:
+            line += f" ({m.reason})"
         if tty:
             print(f"\r{line:<100.100}", end="" if done < total else "\n", file=stream, flush=True)  # type: ignore[arg-type]
         else:
@@ -76,8 +81,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
         for name, m in first.items():
             out, _ = plot_telemetry(m.telemetry, Path(args.out) / "img" / f"{name}-seed{m.seed}.png")
             print(f"plot: {out}")
-    ok = all(r.result == "arrived" and r.collisions == 0 for r in runs)
-    return 0 if ok else 1
+    failed = [r for r in runs if not (r.result == "arrived" and r.collisions == 0)]
+    if failed:
+        kinds = sorted({r.result for r in failed})
+        print(f"wheelchair-eval run: {len(failed)} of {len(runs)} runs did not arrive ({', '.join(kinds)}): exit 1",
+              file=sys.stderr)
+    return 1 if failed else 0
 
 
 def _scene_override(args: argparse.Namespace) -> object:
@@ -150,7 +159,14 @@ def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="wheelchair-eval", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
 
-    run = sub.add_parser("run", help="drive scenarios in lock-step and report")
+    run = sub.add_parser(
+        "run",
+        help="drive scenarios in lock-step and report",
+        description="Drive each scenario over SEEDS seeds in lock-step and write report.json and report.csv.",
+        epilog="Exit status: 0 when every run arrived without a collision; 1 when some run did not "
+        "(timeout, collision, fault, or error: a scenario that cannot be loaded, its reason on stderr); "
+        "2 on bad input (an option, an unreadable config).",
+    )
     run.add_argument("scenarios", nargs="+", metavar="SCENARIO", help="scenario TOML files")
     run.add_argument("--seeds", type=int, default=1, help="runs per scenario: its seed and the next ones (default 1)")
     run.add_argument("--jobs", type=int, default=0, help="parallel processes (default: one per CPU)")
