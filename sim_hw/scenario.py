@@ -160,6 +160,11 @@ class NoiseSpec(FileModel):
     wheel_radius_error: WheelRadiusError = WheelRadiusError()
     track_error: float = Field(default=0.0, gt=-0.5, lt=0.5)
     initial_pose_error: PoseError = PoseError()
+    # The emulated sonars' physics away from what the daemon is told (a filter not tuned to the
+    # emulator, issue 11): every mount's beam half-angle and the [sonar] specular cut-off are
+    # multiplied by these (1: as configured); docs/chair-and-world.md.
+    sonar_beam_scale: float = Field(default=1.0, gt=0.0, le=3.0)
+    sonar_specular_scale: float = Field(default=1.0, gt=0.0, le=3.0)
 
 
 class SonarSpec(FileModel):
@@ -306,6 +311,17 @@ def _check_scenario(spec: ScenarioSpec, chair: ChairSpec, path: Path) -> None:
             problem = polygon_problem(obstacle.polygon)
             if problem:
                 raise ScenarioError(path, f"{field}.polygon", problem)
+    beam = spec.noise.sonar_beam_scale
+    widest = max(mount.half_angle for mount in chair.sensors)
+    if widest * beam >= math.pi / 2:
+        raise ScenarioError(
+            path, "noise.sonar_beam_scale", f"{beam} makes a beam of half-angle {widest:.3f} rad reach 90 degrees or more"
+        )
+    specular = spec.sonar.specular_angle * spec.noise.sonar_specular_scale
+    if specular > math.pi / 2:
+        raise ScenarioError(
+            path, "noise.sonar_specular_scale", f"makes the specular cut-off {specular:.3f} rad, beyond 90 degrees"
+        )
     previous = 0.0
     for i, event in enumerate(spec.events):
         if event.at < previous:

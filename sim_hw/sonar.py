@@ -4,7 +4,9 @@ One `SonarArray` holds every sensor of the chair. A ranging of channel i at
 the chair's true pose puts the sensor where eq. 5 puts it (body mount rotated
 into the world), asks `geometry.cone_echo` for the nearest surface point that
 echoes, then adds the scenario's bias and Gaussian noise and may drop the
-echo. Each channel draws from its own numpy Generator spawned from the
+echo. The scenario's `sonar_beam_scale` and `sonar_specular_scale` widen or
+narrow each beam and the specular cut-off against what the chair file and the
+[sonar] table say (a world whose sonars are not what the daemon assumes). Each channel draws from its own numpy Generator spawned from the
 scenario seed, so a channel's noise does not depend on how often the others
 fire: same seed, same ranges.
 
@@ -125,9 +127,9 @@ class SonarArray:
             x,
             y,
             heading,
-            mount.half_angle,
+            mount.half_angle * self.noise.sonar_beam_scale,
             limit,
-            self.sonar.specular_angle,
+            min(self.sonar.specular_angle * self.noise.sonar_specular_scale, math.pi / 2),
             self.sonar.edge_echoes,
         )
         self._cache[key] = echo

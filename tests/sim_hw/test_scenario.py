@@ -93,6 +93,7 @@ def test_a_minimal_scenario_loads_with_defaults_and_ignores_unknown_fields(tmp_p
     assert scenario.spec.goal_tolerance == 0.25
     assert scenario.spec.noise.sonar_sigma == 0.02
     assert scenario.spec.noise.sonar_dropout == 0.0
+    assert scenario.spec.noise.sonar_beam_scale == 1.0 and scenario.spec.noise.sonar_specular_scale == 1.0
     assert scenario.map.name == "room"
     assert scenario.map_path == (tmp_path / "room.toml").resolve()
 
@@ -174,6 +175,10 @@ BAD = [
     ("neither shape", SCENARIO + '[[unmapped]]\nname = "p"\n', "unmapped[0]", "exactly one"),
     ("dropout", SCENARIO + "[noise]\nsonar_dropout = 1.5\n", "noise.sonar_dropout", "less than or equal to 1"),
     ("sigma", SCENARIO + "[noise]\nsonar_sigma = -0.1\n", "noise.sonar_sigma", "greater than or equal to 0"),
+    ("beam scale", SCENARIO + "[noise]\nsonar_beam_scale = 0.0\n", "noise.sonar_beam_scale", "greater than 0"),
+    ("beam scale too large", SCENARIO + "[noise]\nsonar_beam_scale = 3.5\n", "noise.sonar_beam_scale", "less than or equal to 3"),
+    ("specular past 90 degrees", SCENARIO + "[noise]\nsonar_specular_scale = 3.0\n[sonar]\nspecular_angle = 0.6\n",
+     "noise.sonar_specular_scale", "beyond 90 degrees"),
     ("wheel error", SCENARIO + "[noise]\nwheel_radius_error = { left = 0.9 }\n", "noise.wheel_radius_error.left", "less than 0.5"),
     ("missing map", SCENARIO.replace('"room.toml"', '"nowhere.toml"'), "map", "no map file"),
     ("map name too long", SCENARIO.replace('"room.toml"', '"' + "m" * 300 + '"'), "map", "not a usable path"),
@@ -195,6 +200,15 @@ def test_a_bad_scenario_names_its_file_field_and_problem(
     assert error.field == field
     assert problem in str(error)
     assert str(path) in str(error) and field in str(error)
+
+
+def test_a_beam_scale_that_opens_a_beam_to_90_degrees_is_refused(tmp_path: Path, chair: ChairSpec) -> None:
+    wide = chair.model_copy(update={"sensors": (chair.sensors[0].model_copy(update={"half_angle": 0.8}),)})
+    path = write(tmp_path, SCENARIO + "[noise]\nsonar_beam_scale = 2.0\n")
+    with pytest.raises(ScenarioError) as caught:
+        load_scenario(path, wide)
+    assert caught.value.field == "noise.sonar_beam_scale" and "90 degrees" in str(caught.value)
+    assert load_scenario(path, chair).spec.noise.sonar_beam_scale == 2.0  # 0.52 rad with the shipped beams
 
 
 BAD_MAPS = [

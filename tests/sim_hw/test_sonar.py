@@ -91,6 +91,35 @@ def test_a_wall_seen_beyond_the_specular_angle_is_silent(chair: ChairSpec) -> No
     assert lenient.sonar_range(1, 3.0) == pytest.approx((2.0 - sx) / math.cos(0.9 - 0.26))
 
 
+def test_a_wider_emulated_beam_reads_the_wall_normal_a_narrower_one_misses(chair: ChairSpec) -> None:
+    # The front axis 0.3 rad off the wall normal: the configured 0.26 rad beam meets the wall nearest
+    # along its edge, 0.04 rad off the normal; 30 % wider (0.338 rad) the normal is inside the beam.
+    pose = Pose(0.0, 0.0, 0.3)
+    configured = World(wall_map(0.0, 2.5), chair, QUIET, start_pose=pose)
+    wider = World(wall_map(0.0, 2.5), chair, NoiseSpec(sonar_sigma=0.0, sonar_beam_scale=1.3), start_pose=pose)
+    sx, _, _ = configured.sonars.sensor_pose(1, pose)
+    assert configured.sonar_range(1, 3.0) == pytest.approx((2.5 - sx) / math.cos(0.3 - 0.26))
+    assert wider.sonar_range(1, 3.0) == pytest.approx(2.5 - sx)
+    # 30 % narrower (0.182 rad): the edge is 0.118 rad off the normal, farther.
+    narrower = World(wall_map(0.0, 2.5), chair, NoiseSpec(sonar_sigma=0.0, sonar_beam_scale=0.7), start_pose=pose)
+    assert narrower.sonar_range(1, 3.0) == pytest.approx((2.5 - sx) / math.cos(0.3 - 0.7 * 0.26))
+
+
+def test_the_specular_scale_moves_the_cut_off(chair: ChairSpec) -> None:
+    # As in the specular test above: 0.9 rad off the normal, incidence 0.64 at the beam edge.
+    pose = Pose(0.0, 0.0, 0.9)
+    assert World(wall_map(0.0, 2.0), chair, QUIET, start_pose=pose).sonar_range(1, 3.0) is None
+    lenient = World(wall_map(0.0, 2.0), chair, NoiseSpec(sonar_sigma=0.0, sonar_specular_scale=1.3), start_pose=pose)
+    sx, _, _ = lenient.sonars.sensor_pose(1, pose)
+    assert lenient.sonar_range(1, 3.0) == pytest.approx((2.0 - sx) / math.cos(0.9 - 0.26))  # 0.65 rad cut-off
+    # 0.65 rad off (incidence 0.39 at the beam edge): heard with the configured 0.5 rad cut-off,
+    # silent with one 30 % stricter (0.35 rad).
+    pose = Pose(0.0, 0.0, 0.65)
+    assert World(wall_map(0.0, 2.0), chair, QUIET, start_pose=pose).sonar_range(1, 3.0) is not None
+    strict = World(wall_map(0.0, 2.0), chair, NoiseSpec(sonar_sigma=0.0, sonar_specular_scale=0.7), start_pose=pose)
+    assert strict.sonar_range(1, 3.0) is None
+
+
 def test_the_board_range_limit_cuts_far_echoes(chair: ChairSpec) -> None:
     world = World(wall_map(0.0, 2.8), chair, QUIET)
     assert world.sonar_range(1, 3.0) == pytest.approx(2.0)
