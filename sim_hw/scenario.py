@@ -161,10 +161,11 @@ class NoiseSpec(FileModel):
     track_error: float = Field(default=0.0, gt=-0.5, lt=0.5)
     initial_pose_error: PoseError = PoseError()
     # The emulated sonars' physics away from what the daemon is told (a filter not tuned to the
-    # emulator, issue 11): every mount's beam half-angle and the [sonar] specular cut-off are
-    # multiplied by these (1: as configured); docs/chair-and-world.md.
+    # emulator, issue 11): every mount's beam half-angle, the [sonar] specular cut-off and
+    # sonar_sigma are multiplied by these (1: as written); docs/chair-and-world.md.
     sonar_beam_scale: float = Field(default=1.0, gt=0.0, le=3.0)
     sonar_specular_scale: float = Field(default=1.0, gt=0.0, le=3.0)
+    sonar_sigma_scale: float = Field(default=1.0, ge=0.0, le=10.0)
 
 
 class SonarSpec(FileModel):

@@ -4,9 +4,10 @@ One `SonarArray` holds every sensor of the chair. A ranging of channel i at
 the chair's true pose puts the sensor where eq. 5 puts it (body mount rotated
 into the world), asks `geometry.cone_echo` for the nearest surface point that
 echoes, then adds the scenario's bias and Gaussian noise and may drop the
-echo. The scenario's `sonar_beam_scale` and `sonar_specular_scale` widen or
-narrow each beam and the specular cut-off against what the chair file and the
-[sonar] table say (a world whose sonars are not what the daemon assumes). Each channel draws from its own numpy Generator spawned from the
+echo. The scenario's `sonar_beam_scale`, `sonar_specular_scale` and
+`sonar_sigma_scale` widen or narrow each beam, the specular cut-off and the
+noise against what the chair file, the [sonar] table and `sonar_sigma` say
+(a world whose sonars are not what the daemon assumes). Each channel draws from its own numpy Generator spawned from the
 scenario seed, so a channel's noise does not depend on how often the others
 fire: same seed, same ranges.
 
@@ -154,9 +155,10 @@ class SonarArray:
         # Draw both numbers every ranging, echo or not, so a channel's stream
         # advances the same way whatever the world looks like.
         heard = rng.random() >= noise.sonar_dropout
-        error = noise.sonar_bias + noise.sonar_sigma * float(rng.standard_normal())
+        sigma = noise.sonar_sigma * noise.sonar_sigma_scale
+        error = noise.sonar_bias + sigma * float(rng.standard_normal())
         # Search a little beyond the limit: a far echo plus a negative error is heard.
-        reach = limit + max(0.0, -noise.sonar_bias) + 4.0 * noise.sonar_sigma
+        reach = limit + max(0.0, -noise.sonar_bias) + 4.0 * sigma
         ranging = Ranging(self, channel, pose, reach, limit, heard, error)
         self._last[channel] = ranging
         self._fired[channel] = True

@@ -43,7 +43,7 @@ def test_the_noise_is_inside_the_issue_bounds(path: Path, chair: ChairSpec) -> N
     assert math.hypot(pose.x, pose.y) <= 0.3 * math.sqrt(2) and max(abs(pose.x), abs(pose.y)) <= 0.3
     assert abs(pose.theta) <= 0.1 + 1e-12
     # the defaults: the emulated sonars are what the daemon is told (the perturbed runs change this)
-    assert noise.sonar_beam_scale == 1.0 and noise.sonar_specular_scale == 1.0
+    assert noise.sonar_beam_scale == noise.sonar_specular_scale == noise.sonar_sigma_scale == 1.0
 
 
 def test_the_family_spans_the_bounds(chair: ChairSpec) -> None:

@@ -78,6 +78,17 @@ def test_rmse_and_final_error_of_known_offsets(tmp_path: Path, big_room: Path) -
     assert m.goal_miss_m == pytest.approx(0.0)  # measured from the truth, not from the offset EKF
     assert m.odom_rmse_m == pytest.approx(math.sqrt(np.mean(np.linspace(0.0, 1.0, 21) ** 2)))
     assert m.odom_final_error_m == pytest.approx(1.0)
+    assert m.final_error_ratio == pytest.approx(0.5)  # 0.5 m against odometry's 1 m
+    assert m.ekf_max_error_m == pytest.approx(0.5)
+
+
+def test_the_max_error_is_the_worst_cycle_not_the_last(tmp_path: Path, big_room: Path) -> None:
+    truth = straight(-5.0, 0.0, 5.0, 0.0, 21)
+    pose = truth.copy()
+    pose[10, 1] += 1.2  # one cycle 1.2 m off, back on track after
+    m = metrics_from_file(write_telemetry(tmp_path / "run.jsonl", truth, pose=pose, odom=truth, scenario=str(big_room)))
+    assert m.ekf_max_error_m == pytest.approx(1.2) and m.ekf_final_error_m == pytest.approx(0.0)
+    assert m.final_error_ratio is None  # odometry ended exact: no ratio to divide by
 
 
 def test_nees_of_a_known_covariance_with_the_heading_wrapped() -> None:

@@ -11,7 +11,17 @@ import pytest
 
 from wheelchaird.evaluate.cli import main
 from wheelchaird.evaluate.metrics import RunMetrics
-from wheelchaird.evaluate.report import aggregate, build_report, compare_reports, format_table, load_report, write_report
+from wheelchaird.evaluate.report import (
+    aggregate,
+    bar_failures,
+    build_report,
+    compare_reports,
+    format_side_by_side,
+    format_table,
+    load_report,
+    report_label,
+    write_report,
+)
 
 
 def run(scenario: str, seed: int, **figures: object) -> RunMetrics:
@@ -87,3 +97,39 @@ def test_compare_refuses_a_file_that_is_not_a_report(tmp_path: Path, capsys: pyt
     bad.write_text('{"hello": 1}')
     assert main(["compare", str(bad), str(bad)]) == 2
     assert "not a wheelchair-eval report" in capsys.readouterr().err
+
+
+def test_issue_11_bar_counts_false_arrivals_and_the_ratio_to_odometry() -> None:
+    good = [run("room", s, goal_miss_m=0.2, ekf_final_error_m=0.1, odom_final_error_m=1.0, final_error_ratio=0.1)
+            for s in range(1, 21)]
+    agg = aggregate(good)
+    assert agg["false_arrivals"] == 0 and agg["ratio_ok"] == 20 and agg["ratio_ok_share"] == 1.0
+    assert bar_failures(agg) == []
+    # one false arrival (0.31 m from the goal in truth) is enough to miss the bar
+    false = aggregate([*good[:19], replace(good[19], goal_miss_m=0.31)])
+    assert false["false_arrivals"] == 1 and bar_failures(false) == ["1 false arrival(s)"]
+    # 2 of 20 not arrived (a timeout's miss is not a false arrival) and 2 of 20 worse than 0.3 x odometry
+    worse = [*good[:18], replace(good[18], result="timeout", goal_miss_m=3.0, final_error_ratio=0.8),
+             replace(good[19], result="fault", final_error_ratio=None)]
+    agg = aggregate(worse)
+    assert agg["false_arrivals"] == 0 and agg["ratio_ok"] == 18
+    assert bar_failures(agg) == ["18 of 20 arrived", "final error <= 0.3 x odometry's in 18 of 20"]
+    assert bar_failures(aggregate([*good[:19], replace(good[19], collisions=1)])) == ["1 collision(s)"]
+
+
+def test_compare_shows_two_methods_side_by_side(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    ekf = build_report([run("hall", 1, result="fault", final_error_ratio=0.9, ekf_max_error_m=3.2),
+                        run("hall", 2, goal_miss_m=1.6, final_error_ratio=0.5, ekf_max_error_m=1.7)], method="ekf")
+    pf = build_report([run("hall", 1, final_error_ratio=0.1, ekf_max_error_m=0.2),
+                       run("hall", 2, final_error_ratio=0.2, ekf_max_error_m=0.28)], method="pf", perturb_sonar=0.3)
+    text = format_side_by_side(ekf, pf, report_label(ekf, "A"), report_label(pf, "B"))
+    assert text.splitlines()[0] == "side by side: ekf | pf, sonar +0.3"
+    hall = next(line for line in text.splitlines() if line.startswith("hall"))
+    assert "1/2 | 2/2" in hall and "1 | 0" in hall and "0% | 100%" in hall and "3.20 | 0.28" in hall
+    assert "ekf: misses issue 11's bar: 1 false arrival(s); 1 of 2 arrived" in text
+    assert "pf, sonar +0.3: meets issue 11's bar" in text
+    for name, report in (("ekf", ekf), ("pf", pf)):
+        write_report(report, tmp_path / name)
+    assert main(["compare", str(tmp_path / "ekf" / "report.json"), str(tmp_path / "pf" / "report.json")]) == 0
+    out = capsys.readouterr().out
+    assert "side by side: ekf | pf, sonar +0.3" in out and "better false_arrivals: 1.000 -> 0.000" in out

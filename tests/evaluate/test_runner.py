@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from wheelchaird.evaluate.cli import main
-from wheelchaird.evaluate.runner import plan_jobs, run_job, run_jobs, scenario_with_seed
+from wheelchaird.evaluate.runner import plan_jobs, run_job, run_jobs, scenario_for_job, scenario_with_seed
 from wheelchaird.telemetry import RESULTS, read_telemetry
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -86,3 +86,41 @@ def test_seed_copy_keeps_arrays_and_tables_intact(tmp_path: Path) -> None:
     data = tomllib.loads(scenario_with_seed(original, 4, tmp_path / "out").read_text())
     assert data["seed"] == 4 and data["extra"] == [[1, 2], [3, 4]]
     assert data["unmapped"][0]["name"] == "box" and data["goal"] == {"x": 2.0, "y": 1.0}
+
+
+def test_a_perturbed_copy_scales_the_sonar_physics_and_nothing_else(tmp_path: Path) -> None:
+    drift = ROOT / "config" / "scenarios" / "drift" / "drift-room-c.toml"
+    assert scenario_for_job(drift, 1, tmp_path) == drift  # its own seed, no perturbation: the file itself
+    copy = scenario_for_job(drift, 104, tmp_path, perturb_sonar=0.3)
+    data, original = tomllib.loads(copy.read_text()), tomllib.loads(drift.read_text())
+    assert data["seed"] == 104 and Path(data["map"]) == (drift.parent / original["map"]).resolve()
+    scales = {k: data["noise"].pop(k) for k in ("sonar_beam_scale", "sonar_specular_scale", "sonar_sigma_scale")}
+    assert scales == pytest.approx({"sonar_beam_scale": 1.3, "sonar_specular_scale": 1.3, "sonar_sigma_scale": 1.3})
+    assert data["noise"] == original["noise"] and data["unmapped"] == original["unmapped"]
+    # a file without [noise] gets one; scales already there are multiplied
+    narrow = scenario_for_job(STRAIGHT, 1, tmp_path, perturb_sonar=-0.3)
+    assert tomllib.loads(narrow.read_text())["noise"]["sonar_beam_scale"] == pytest.approx(0.7)
+    twice = scenario_for_job(copy, 104, tmp_path / "again", perturb_sonar=0.3)
+    assert tomllib.loads(twice.read_text())["noise"]["sonar_specular_scale"] == pytest.approx(1.69)
+
+
+def test_first_seed_and_method_are_planned_per_job(tmp_path: Path) -> None:
+    jobs = plan_jobs([STRAIGHT], seeds=3, out_dir=tmp_path, first_seed=101, method="ekf", perturb_sonar=0.3)
+    assert [j.seed for j in jobs] == [101, 102, 103]
+    assert {(j.method, j.perturb_sonar) for j in jobs} == {("ekf", 0.3)}
+    with pytest.raises(ValueError, match="--perturb-sonar"):
+        plan_jobs([STRAIGHT], seeds=1, out_dir=tmp_path, perturb_sonar=float("nan"))
+
+
+def test_cli_run_refuses_a_method_the_daemon_does_not_have(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["run", str(STRAIGHT), "--method", "kalman", "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "--method kalman" in err and not (tmp_path / "out").exists()  # refused before any run
+
+
+def test_a_run_with_a_method_and_perturbed_sonars_is_driven_so(tmp_path: Path) -> None:
+    job = plan_jobs([STRAIGHT], seeds=1, out_dir=tmp_path, method="ekf", perturb_sonar=0.3)[0]
+    m = run_job(job)
+    assert m.result in RESULTS and m.method == "ekf", m.reason
+    header = read_telemetry(job.telemetry).header
+    assert tomllib.loads(Path(header["scenario"]).read_text())["noise"]["sonar_beam_scale"] == pytest.approx(1.3)

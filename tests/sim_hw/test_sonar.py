@@ -149,6 +149,13 @@ def test_noise_has_the_scenario_bias_and_sigma(chair: ChairSpec) -> None:
     assert readings.std() == pytest.approx(0.05, rel=0.1)
 
 
+def test_the_sigma_scale_multiplies_the_noise(chair: ChairSpec) -> None:
+    world = World(wall_map(0.0, 2.8), chair, NoiseSpec(sonar_sigma=0.05, sonar_sigma_scale=1.3), seed=7)
+    errors = np.array([world.sonar_range(1, 3.0) for _ in range(4000)]) - 2.0
+    assert abs(errors.mean()) < 0.004
+    assert errors.std() == pytest.approx(0.065, rel=0.05)
+
+
 def test_dropout_loses_that_share_of_echoes(chair: ChairSpec) -> None:
     world = World(wall_map(0.0, 2.8), chair, NoiseSpec(sonar_sigma=0.0, sonar_dropout=0.3), seed=7)
     readings = [world.sonar_range(1, 3.0) for _ in range(4000)]

@@ -1,6 +1,7 @@
 """`wheelchair-eval`: run scenarios and report, plot a run, compare two reports, calibrate the EKF's noise.
 
-    wheelchair-eval run SCENARIO... [--seeds N] [--jobs J] [--out DIR] [--runs] [--plots] [--config FILE]
+    wheelchair-eval run SCENARIO... [--seeds N] [--first-seed S] [--jobs J] [--out DIR] [--runs] [--plots]
+                        [--config FILE] [--method ekf|pf] [--perturb-sonar F]
     wheelchair-eval metrics TELEMETRY... [--scenario FILE | --map FILE]
     wheelchair-eval plot TELEMETRY [-o FILE.png] [--scenario FILE | --map FILE]
     wheelchair-eval compare A/report.json B/report.json [--tolerance REL] [--strict]
@@ -55,17 +56,31 @@ def _progress(stream: object) -> object:
 def _cmd_run(args: argparse.Namespace) -> int:
     from wheelchaird.evaluate.clock import utc_now_iso  # noqa: PLC0415
     from wheelchaird.evaluate.report import build_report, format_table, write_report  # noqa: PLC0415
-    from wheelchaird.evaluate.runner import plan_jobs, run_jobs, source_version  # noqa: PLC0415
+    from wheelchaird.evaluate.runner import check_method, plan_jobs, run_jobs, source_version  # noqa: PLC0415
 
-    jobs = plan_jobs(args.scenarios, args.seeds, args.out, args.config)
+    check_method(args.config, args.method)
+    jobs = plan_jobs(
+        args.scenarios,
+        args.seeds,
+        args.out,
+        args.config,
+        first_seed=args.first_seed,
+        method=args.method,
+        perturb_sonar=args.perturb_sonar,
+    )
     workers = args.jobs or max(os.cpu_count() or 1, 1)
-    print(f"{len(jobs)} runs ({len(args.scenarios)} scenarios x {args.seeds} seeds), {workers} processes", file=sys.stderr)
+    how = f", method {args.method}" if args.method else ""
+    how += f", sonars perturbed by {args.perturb_sonar:+g}" if args.perturb_sonar else ""
+    print(f"{len(jobs)} runs ({len(args.scenarios)} scenarios x {args.seeds} seeds{how}), {workers} processes", file=sys.stderr)
     runs = run_jobs(jobs, workers, progress=_progress(sys.stderr))  # type: ignore[arg-type]
     report = build_report(
         runs,
         created=utc_now_iso(),
         source=source_version(),
         seeds=args.seeds,
+        first_seed=args.first_seed,
+        method=args.method,
+        perturb_sonar=args.perturb_sonar,
         scenario_files=[str(Path(s).resolve()) for s in args.scenarios],
     )
     json_path, csv_path = write_report(report, args.out)
@@ -121,14 +136,22 @@ def _cmd_plot(args: argparse.Namespace) -> int:
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from wheelchaird.evaluate.report import compare_reports, format_comparison, load_report  # noqa: PLC0415
+    from wheelchaird.evaluate.report import (  # noqa: PLC0415
+        compare_reports,
+        format_comparison,
+        format_side_by_side,
+        load_report,
+        report_label,
+    )
 
     a, b = load_report(args.a), load_report(args.b)
     comparisons = compare_reports(a, b, rel_tol=args.tolerance)
     for label, report in ((args.a, a), (args.b, b)):
         source = report.get("source") or {}
-        print(f"{label}: made {report.get('created', '?')} from commit {source.get('commit', '?')}"
-              + (" (with uncommitted changes)" if source.get("dirty") else ""))
+        print(f"{label}: {report_label(report, 'as configured')}, made {report.get('created', '?')} from commit "
+              f"{source.get('commit', '?')}" + (" (with uncommitted changes)" if source.get("dirty") else ""))
+    print(format_side_by_side(a, b, report_label(a, "A"), report_label(b, "B")))
+    print()
     print(format_comparison(comparisons, str(args.a), str(args.b)))
     if args.strict:  # for CI: a regression (or a scenario no longer run) fails the job
         regressed = [c.scenario for c in comparisons if c.status == "only_a" or c.by_verdict("worse") or c.by_verdict("gone")]
@@ -174,6 +197,12 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--runs", action="store_true", help="also print a line per run")
     run.add_argument("--plots", action="store_true", help="draw each scenario's first run into OUT/img/")
     run.add_argument("--config", type=Path, default=None, help="the daemon's config (default config/wheelchaird.toml)")
+    run.add_argument("--first-seed", type=int, default=None, help="the first seed (default: each scenario's own)")
+    run.add_argument("--method", default=None, help="the [localisation] method for these runs (ekf, pf; default: the config's)")
+    run.add_argument(
+        "--perturb-sonar", type=float, default=0.0, metavar="F",
+        help="emulated beam width, specular cut-off and sonar sigma times 1 + F (e.g. 0.3), against what the daemon assumes",
+    )
     run.set_defaults(func=_cmd_run)
 
     metrics = sub.add_parser("metrics", help="measure recorded telemetry files")

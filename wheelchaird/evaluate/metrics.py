@@ -22,6 +22,11 @@ Definitions (each a field of `RunMetrics`; None when the telemetry lacks what it
 - `ekf_rmse_m`, `ekf_final_error_m`: the EKF's position error against truth,
   root mean square over the cycles and at the last one; `odom_*` the same for
   dead reckoning alone.
+- `ekf_max_error_m`: the largest position error of the estimate over the
+  cycles; `final_error_ratio`: `ekf_final_error_m / odom_final_error_m`, the
+  estimate's final error against plain odometry's (issue 11's bar: at most
+  0.3). The `ekf_*` figures are those of whichever estimator ran (`method`,
+  from the telemetry's start record when it says, else what the run asked).
 - `mean_nees`: mean over the cycles of e' P^-1 e with e = pose - truth (the
   heading wrapped) and P the EKF covariance; a consistent filter averages 3.
 """
@@ -45,6 +50,7 @@ __all__ = [
     "RunMetrics",
     "clearance_along",
     "compute_metrics",
+    "max_position_error",
     "mean_nees",
     "metrics_from_file",
     "path_length",
@@ -83,6 +89,9 @@ class RunMetrics:
     compute_ms_p99: float | None
     latency_ms_p50: float | None
     note: str = ""
+    ekf_max_error_m: float | None = None
+    final_error_ratio: float | None = None
+    method: str = ""
 
     @classmethod
     def field_names(cls) -> list[str]:
@@ -121,11 +130,21 @@ def path_length(xy: np.ndarray) -> float:
 
 def position_errors(estimate: np.ndarray, truth: np.ndarray) -> tuple[float | None, float | None]:
     """(RMSE, final error) of the estimate's position against truth, metres."""
-    ok = _finite_rows(estimate[:, :2], truth[:, :2])
-    if not ok.any():
+    err = _distances(estimate, truth)
+    if err is None:
         return None, None
-    err = np.hypot(*(estimate[ok, :2] - truth[ok, :2]).T)
     return float(np.sqrt(np.mean(err**2))), float(err[-1])
+
+
+def max_position_error(estimate: np.ndarray, truth: np.ndarray) -> float | None:
+    """The largest position error of the estimate against truth over the run, metres."""
+    err = _distances(estimate, truth)
+    return None if err is None else float(np.max(err))
+
+
+def _distances(estimate: np.ndarray, truth: np.ndarray) -> np.ndarray | None:
+    ok = _finite_rows(estimate[:, :2], truth[:, :2])
+    return np.hypot(*(estimate[ok, :2] - truth[ok, :2]).T) if ok.any() else None
 
 
 def mean_nees(pose: np.ndarray, cov: np.ndarray, truth: np.ndarray) -> float | None:
@@ -243,13 +262,16 @@ def compute_metrics(
     if result == "collision":
         collisions = max(collisions, 1)
 
-    ekf_rmse = ekf_final = odom_rmse = odom_final = nees = None
+    ekf_rmse = ekf_final = odom_rmse = odom_final = nees = ekf_max = ratio_to_odom = None
     if trace.truth is not None:
         ekf_rmse, ekf_final = position_errors(trace.pose, trace.truth)
+        ekf_max = max_position_error(trace.pose, trace.truth)
         if trace.odom is not None:
             odom_rmse, odom_final = position_errors(trace.odom, trace.truth)
         if trace.cov is not None:
             nees = mean_nees(trace.pose, trace.cov, trace.truth)
+        if ekf_final is not None and odom_final:
+            ratio_to_odom = ekf_final / odom_final
 
     return RunMetrics(
         scenario=scenario or str(trace.header.get("scenario") or trace.path.stem),
@@ -275,6 +297,9 @@ def compute_metrics(
         compute_ms_p99=_percentile(trace.compute_ms, 99),
         latency_ms_p50=_percentile(trace.latency_ms, 50),
         note="; ".join(notes),
+        ekf_max_error_m=ekf_max,
+        final_error_ratio=ratio_to_odom,
+        method=str(trace.header.get("method") or ""),
     )
 
 

@@ -10,6 +10,14 @@ one, and its miss is its failure, already counted); the other figures over
 every run. "Worst" and "better" follow each figure's direction:
 less is better for times, ratios and errors, more for clearance and success,
 and closer to 3 (the state dimension) for the mean NEES.
+
+Issue 11's bar for a family of runs (`bar_failures`): no false arrival (a run
+that says `arrived` more than `FALSE_ARRIVAL_M` from the goal in truth), at
+least 95 % arrive, the estimate's final error at most 0.3 x odometry's in at
+least 95 % of the runs, no collision. An aggregate counts `false_arrivals` and
+`ratio_ok` (runs within that 0.3) for it; the report's `all` is the aggregate
+of every run together. `format_side_by_side` shows two reports (e.g. the EKF
+and the particle filter on the same family) per scenario in one table.
 """
 
 from __future__ import annotations
@@ -31,9 +39,12 @@ __all__ = [
     "Change",
     "ScenarioComparison",
     "aggregate",
+    "bar_failures",
     "build_report",
     "compare_reports",
     "format_comparison",
+    "format_side_by_side",
+    "report_label",
     "format_table",
     "load_report",
     "write_report",
@@ -42,6 +53,9 @@ __all__ = [
 REPORT_VERSION = 1
 NEES_TARGET = 3.0  # E[NEES] of a consistent 3-state filter
 ARRIVED_ONLY = frozenset({"time_to_goal_s", "path_length_m", "path_length_ratio", "goal_miss_m"})
+FALSE_ARRIVAL_M = 0.30  # an arrival farther than this from the goal in truth is false (issue 11)
+RATIO_TO_ODOM = 0.3  # the estimate's final error should be at most this times odometry's
+BAR_SHARE = 0.95  # ... in this share of the runs, which arrive in the same share
 
 # figure -> direction: "low" (less is better), "high", or "nees" (closer to 3 is better)
 FIGURES: dict[str, str] = {
@@ -55,6 +69,8 @@ FIGURES: dict[str, str] = {
     "odom_rmse_m": "low",
     "odom_final_error_m": "low",
     "mean_nees": "nees",
+    "ekf_max_error_m": "low",
+    "final_error_ratio": "low",
     "compute_ms_p99": "low",
     "latency_ms_p50": "low",
 }
@@ -79,7 +95,10 @@ def aggregate(runs: Sequence[RunMetrics]) -> dict[str, Any]:
         "collisions": sum(r.collisions for r in runs),
         "runs_with_collision": sum(1 for r in runs if r.collisions > 0),
         "results": {res: sum(1 for r in runs if r.result == res) for res in sorted({r.result for r in runs})},
+        "false_arrivals": sum(1 for r in arrived if _usable(r.goal_miss_m) and r.goal_miss_m > FALSE_ARRIVAL_M),
+        "ratio_ok": sum(1 for r in runs if _usable(r.final_error_ratio) and r.final_error_ratio <= RATIO_TO_ODOM),
     }
+    out["ratio_ok_share"] = out["ratio_ok"] / n if n else None
     for name, direction in FIGURES.items():
         pool = arrived if name in ARRIVED_ONLY else runs
         values = [(getattr(r, name), r.seed) for r in pool if _usable(getattr(r, name))]
@@ -91,6 +110,20 @@ def aggregate(runs: Sequence[RunMetrics]) -> dict[str, Any]:
         out[f"worst_{name}"] = worst_value
         out[f"worst_{name}_seed"] = worst_seed
     return out
+
+
+def bar_failures(agg: dict[str, Any]) -> list[str]:
+    """What of issue 11's bar an aggregate misses (empty: it meets it)."""
+    failures = []
+    if agg.get("false_arrivals", 0):
+        failures.append(f"{agg['false_arrivals']} false arrival(s)")
+    if (agg.get("success_rate") or 0.0) < BAR_SHARE:
+        failures.append(f"{agg['arrived']} of {agg['runs']} arrived")
+    if (agg.get("ratio_ok_share") or 0.0) < BAR_SHARE:
+        failures.append(f"final error <= {RATIO_TO_ODOM} x odometry's in {agg.get('ratio_ok', 0)} of {agg['runs']}")
+    if agg.get("collisions", 0):
+        failures.append(f"{agg['collisions']} collision(s)")
+    return failures
 
 
 def _usable(value: Any) -> bool:
@@ -107,6 +140,7 @@ def build_report(runs: Iterable[RunMetrics], **meta: Any) -> dict[str, Any]:
         "version": REPORT_VERSION,
         **meta,
         "scenarios": {name: aggregate(group) for name, group in by_scenario.items()},
+        "all": aggregate(runs),
         "runs": [r.as_dict() for r in runs],
     }
 
@@ -175,7 +209,9 @@ _SUMMARY_COLUMNS = [
     ("scenario", None),
     ("runs", None),
     ("success", None),
+    ("false", None),
     ("coll", None),
+    ("<=0.3 odom", None),
     ("t_goal s", "median_time_to_goal_s"),
     ("ratio", "median_path_length_ratio"),
     ("ratio max", "worst_path_length_ratio"),
@@ -184,8 +220,18 @@ _SUMMARY_COLUMNS = [
     ("EKF rmse m", "median_ekf_rmse_m"),
     ("odom rmse m", "median_odom_rmse_m"),
     ("EKF final m", "median_ekf_final_error_m"),
+    ("final/odom", "median_final_error_ratio"),
+    ("max err m", "worst_ekf_max_error_m"),
     ("NEES", "median_mean_nees"),
 ]
+_FIRST_FIGURE = 6  # the columns before it are counts
+
+
+def _summary_row(name: str, agg: dict[str, Any]) -> list[str]:
+    row = [name, str(agg["runs"]), _fmt(agg["success_rate"], 0, 100, "%"), str(agg.get("false_arrivals", "-"))]
+    row += [str(agg["collisions"]), _fmt(agg.get("ratio_ok_share"), 0, 100, "%")]
+    row += [_fmt(agg.get(key), 1 if key == "median_time_to_goal_s" else 3) for _, key in _SUMMARY_COLUMNS[_FIRST_FIGURE:]]
+    return row
 
 
 def _table(rows: list[list[str]]) -> str:
@@ -199,12 +245,13 @@ def format_table(report: dict[str, Any], runs: bool = False) -> str:
     """The per-scenario summary (and, with runs=True, a line per run) as aligned text."""
     rows = [[title for title, _ in _SUMMARY_COLUMNS]]
     for name, agg in report["scenarios"].items():
-        row = [name, str(agg["runs"]), _fmt(agg["success_rate"], 0, 100, "%"), str(agg["collisions"])]
-        row += [_fmt(agg.get(key), 1 if key == "median_time_to_goal_s" else 3) for _, key in _SUMMARY_COLUMNS[4:]]
-        rows.append(row)
+        rows.append(_summary_row(name, agg))
+    if len(report["scenarios"]) > 1 and "all" in report:
+        rows.append(_summary_row("all", report["all"]))
     text = _table(rows)
     if runs:
-        per_run = [["scenario", "seed", "result", "t s", "length m", "ratio", "clear m", "EKF rmse", "odom rmse", "NEES"]]
+        per_run = [["scenario", "seed", "result", "t s", "miss m", "length m", "ratio", "clear m", "EKF rmse",
+                    "odom rmse", "final/odom", "max err", "NEES"]]
         for r in report["runs"]:
             per_run.append(
                 [
@@ -212,11 +259,14 @@ def format_table(report: dict[str, Any], runs: bool = False) -> str:
                     str(r["seed"]),
                     r["result"],
                     _fmt(r["sim_time_s"], 1),
+                    _fmt(r["goal_miss_m"], 2),
                     _fmt(r["path_length_m"], 2),
                     _fmt(r["path_length_ratio"], 3),
                     _fmt(r["min_clearance_m"], 3),
                     _fmt(r["ekf_rmse_m"], 3),
                     _fmt(r["odom_rmse_m"], 3),
+                    _fmt(r.get("final_error_ratio"), 3),
+                    _fmt(r.get("ekf_max_error_m"), 3),
                     _fmt(r["mean_nees"], 2),
                 ]
             )
@@ -264,10 +314,13 @@ def _verdict(before: Any, after: Any, direction: str, rel_tol: float, abs_tol: f
 _COMPARED: list[tuple[str, str]] = [
     ("success_rate", "high"),
     ("collisions", "low"),
+    ("false_arrivals", "low"),
+    ("ratio_ok_share", "high"),
     *[(f"median_{name}", d) for name, d in FIGURES.items()],
     ("worst_min_clearance_m", "high"),
     ("worst_path_length_ratio", "low"),
     ("worst_ekf_final_error_m", "low"),
+    ("worst_ekf_max_error_m", "low"),
     ("worst_time_to_goal_s", "low"),
 ]
 
@@ -316,4 +369,50 @@ def format_comparison(comparisons: list[ScenarioComparison], label_a: str = "A",
         for c in comp.changes:
             if c.verdict in ("new", "gone"):
                 lines.append(f"  {c.verdict:6s} {c.figure}: {_fmt(c.before, 3)} -> {_fmt(c.after, 3)}")
+    return "\n".join(lines)
+
+
+def report_label(report: dict[str, Any], fallback: str) -> str:
+    """A short name of a report: its method (and sonar perturbation) when it says, else `fallback`."""
+    method = report.get("method")
+    perturb = report.get("perturb_sonar") or 0.0
+    if not method and not perturb:
+        return fallback
+    return (method or "as configured") + (f", sonar {perturb:+g}" if perturb else "")
+
+
+_SIDE = [
+    # title, how to show one aggregate
+    ("arrived", lambda g: f"{g['arrived']}/{g['runs']}"),
+    ("false", lambda g: str(g.get("false_arrivals", "-"))),
+    ("<=0.3 odom", lambda g: _fmt(g.get("ratio_ok_share"), 0, 100, "%")),
+    ("final/odom", lambda g: _fmt(g.get("median_final_error_ratio"), 2)),
+    ("final m", lambda g: _fmt(g.get("median_ekf_final_error_m"), 2)),
+    ("coll", lambda g: str(g["collisions"])),
+    ("NEES", lambda g: _fmt(g.get("median_mean_nees"), 1)),
+    ("max err m", lambda g: _fmt(g.get("worst_ekf_max_error_m"), 2)),
+]
+
+
+def format_side_by_side(a: dict[str, Any], b: dict[str, Any], label_a: str = "A", label_b: str = "B") -> str:
+    """Per scenario, A's and B's figures next to each other (A | B in each column), then every run together.
+
+    Columns: arrivals, false arrivals, share of runs whose final error is at
+    most 0.3 x odometry's, the median of that ratio and of the final error,
+    collisions, median NEES, the worst max error; and whether the family
+    meets issue 11's bar (`bar_failures`).
+    """
+    names = list(a["scenarios"]) + [n for n in b["scenarios"] if n not in a["scenarios"]]
+    rows = [["scenario", *[title for title, _ in _SIDE]]]
+    for name, ga, gb in [*((n, a["scenarios"].get(n), b["scenarios"].get(n)) for n in names),
+                         ("all", a.get("all"), b.get("all"))]:
+        if ga is None and gb is None:
+            continue
+        rows.append([name, *[f"{show(ga) if ga else '-'} | {show(gb) if gb else '-'}" for _, show in _SIDE]])
+    lines = [f"side by side: {label_a} | {label_b}", _table(rows)]
+    for label, report in ((label_a, a), (label_b, b)):
+        agg = report.get("all")
+        if agg is not None:
+            failures = bar_failures(agg)
+            lines.append(f"{label}: " + ("meets issue 11's bar" if not failures else "misses issue 11's bar: " + "; ".join(failures)))
     return "\n".join(lines)

@@ -6,12 +6,19 @@ Each job drives one scenario with one seed through `wheelchaird.emulate`
 process (the planner's grid is built once per scenario and process). A job
 that raises is reported as result `error` with the exception as its reason:
 one broken run never loses the others.
+
+A job may override the daemon's `[localisation] method` (`--method ekf|pf`)
+and move the emulated sonars away from what the daemon assumes
+(`--perturb-sonar F`: the scenario's beam width, specular cut-off and sonar
+sigma multiplied by 1 + F, through the `[noise]` keys `sonar_beam_scale`,
+`sonar_specular_scale`, `sonar_sigma` of a copy of the scenario).
 """
 
 from __future__ import annotations
 
 import io
 import json
+import math
 import os
 import re
 import subprocess
@@ -21,14 +28,28 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
+from typing import Any
 
+from pydantic import ValidationError
+
+from wheelchaird.chairconfig import read_toml
 from wheelchaird.evaluate.geometry import Box, Scene
 from wheelchaird.evaluate.metrics import RunMetrics, compute_metrics
 from wheelchaird.evaluate.planner import GridPlanner
 from wheelchaird.evaluate.scene import load_scenario_file, scene_from_files
 from wheelchaird.evaluate.trace import load_trace
 
-__all__ = ["Job", "error_metrics", "plan_jobs", "run_job", "run_jobs", "scenario_with_seed", "source_version"]
+__all__ = [
+    "Job",
+    "check_method",
+    "error_metrics",
+    "plan_jobs",
+    "run_job",
+    "run_jobs",
+    "scenario_for_job",
+    "scenario_with_seed",
+    "source_version",
+]
 
 ROOT = Path(__file__).resolve().parents[2]
 # What decides how a run goes: a change here without a commit makes the report unrepeatable.
@@ -44,6 +65,8 @@ class Job:
     seed: int
     telemetry: Path
     config: Path | None = None  # the daemon's config; None: config/wheelchaird.toml
+    method: str | None = None  # overrides the config's [localisation] method; None: as configured
+    perturb_sonar: float = 0.0  # beam, specular cut-off and sigma of the emulated sonars times 1 + this
 
 
 def plan_jobs(
@@ -51,10 +74,18 @@ def plan_jobs(
     seeds: int,
     out_dir: str | os.PathLike[str],
     config: str | os.PathLike[str] | None = None,
+    *,
+    first_seed: int | None = None,
+    method: str | None = None,
+    perturb_sonar: float = 0.0,
 ) -> list[Job]:
-    """scenario x seeds jobs: the scenario's own seed, then the next seeds-1 integers."""
+    """scenario x seeds jobs: from `first_seed` (default: the scenario's own seed), `seeds` integers."""
     if seeds < 1:
         raise ValueError(f"--seeds must be at least 1, got {seeds}")
+    if first_seed is not None and first_seed < 0:
+        raise ValueError(f"--first-seed must be 0 or more, got {first_seed}")
+    if not (math.isfinite(perturb_sonar) and -0.9 <= perturb_sonar <= 1.0):
+        raise ValueError(f"--perturb-sonar must be a fraction between -0.9 and 1.0, got {perturb_sonar}")
     jobs = []
     names: set[str] = set()
     for path in scenarios:
@@ -65,9 +96,11 @@ def plan_jobs(
             name = f"{name}-{path.stem}"
         names.add(name)
         for i in range(seeds):
-            seed = spec.seed + i
+            seed = (spec.seed if first_seed is None else first_seed) + i
             telemetry = Path(out_dir).resolve() / "telemetry" / f"{name}-seed{seed}.jsonl"
-            jobs.append(Job(path, name, seed, telemetry, Path(config).resolve() if config else None))
+            jobs.append(
+                Job(path, name, seed, telemetry, Path(config).resolve() if config else None, method, perturb_sonar)
+            )
     return jobs
 
 
@@ -108,6 +141,74 @@ def scenario_with_seed(scenario: Path, seed: int, out_dir: Path) -> Path:
     return copy
 
 
+# The emulator's [noise] scales of the sonar physics (sim_hw/scenario.py NoiseSpec), default 1.
+_PERTURBED = ("sonar_beam_scale", "sonar_specular_scale", "sonar_sigma_scale")
+
+
+def _perturbed_noise(lines: list[str], scales: dict[str, float]) -> list[str]:
+    """The file's lines with the [noise] table's sonar scales set to `scales` (the table added if absent)."""
+    new = [f"{key} = {value!r}" for key, value in scales.items()]
+    start = next((i for i, line in enumerate(lines) if re.match(r"^\s*\[\s*noise\s*\]\s*(#.*)?$", line)), None)
+    if start is None:
+        return [*lines, "", "[noise]", *new]
+    end = next((i for i in range(start + 1, len(lines)) if _TABLE_HEADER.match(lines[i])), len(lines))
+    body = [line for line in lines[start + 1 : end] if not re.match(rf"\s*({'|'.join(_PERTURBED)})\s*=", line)]
+    return [*lines[: start + 1], *new, *body, *lines[end:]]
+
+
+def scenario_for_job(scenario: Path, seed: int, out_dir: Path, perturb_sonar: float = 0.0) -> Path:
+    """The scenario file as a job drives it: `scenario_with_seed`, and with the sonars perturbed.
+
+    Perturbed, the copy's `[noise]` sonar scales are the file's (default 1)
+    times 1 + perturb_sonar; it is read back to prove that and that nothing
+    else changed.
+    """
+    path = scenario_with_seed(scenario, seed, out_dir)
+    if perturb_sonar == 0.0:
+        return path
+    factor = 1.0 + perturb_sonar
+    _, map_path = load_scenario_file(path)
+    data = read_toml(path)
+    noise = data.get("noise", {})
+    if not isinstance(noise, dict):
+        raise ValueError(f"{scenario}: noise: not a table, cannot perturb the sonars")
+    scales = {key: float(noise.get(key, 1.0)) * factor for key in _PERTURBED}
+    lines = path.read_text().splitlines()
+    top = next((i for i, line in enumerate(lines) if _TABLE_HEADER.match(line)), len(lines))
+    head = [line for line in lines[:top] if not re.match(r"\s*map\s*=", line)] + [f"map = {json.dumps(str(map_path))}"]
+    copy = out_dir / "scenarios" / f"{scenario.stem}-seed{seed}-sonar{perturb_sonar:+g}.toml"
+    copy.parent.mkdir(parents=True, exist_ok=True)
+    copy.write_text("\n".join(_perturbed_noise(head + lines[top:], scales)) + "\n")
+    expected = {**data, "map": str(map_path), "noise": {**noise, **scales}}
+    if read_toml(copy) != expected or load_scenario_file(copy)[1] != map_path:
+        raise ValueError(f"{scenario}: could not write a copy with the sonars perturbed by {perturb_sonar:+g} ({copy})")
+    return copy
+
+
+def check_method(config_path: str | os.PathLike[str] | None, method: str | None) -> None:
+    """Fail now (ValueError naming the method) if the daemon's config cannot run `method`."""
+    from wheelchaird.config import load_config  # noqa: PLC0415
+
+    if method is not None:
+        _with_method(load_config(config_path) if config_path is not None else load_config(), method)
+
+
+def _with_method(config: Any, method: str | None) -> Any:
+    """The config with its [localisation] method replaced (validated as the config file would be)."""
+    if method is None:
+        return config
+    current = getattr(config, "localisation", None)
+    if current is None:  # a version with the EKF only
+        if method == "ekf":
+            return config
+        raise ValueError(f"--method {method}: this version of the daemon has no [localisation] method but the EKF")
+    try:
+        chosen = type(current).model_validate({**current.model_dump(), "method": method})
+    except ValidationError as exc:
+        raise ValueError(f"--method {method}: not a [localisation] method of this daemon ({exc.errors()[0]['msg']})") from None
+    return config.model_copy(update={"localisation": chosen})
+
+
 def _drive(job: Job) -> None:
     """Drive the scenario in lock-step with the seed, writing telemetry (through wheelchaird.emulate)."""
     from wheelchaird import emulate  # noqa: PLC0415  (the emulator only when a run is asked for)
@@ -118,8 +219,8 @@ def _drive(job: Job) -> None:
     configure_logging("error", sys.stderr)  # the report carries the story; keep the progress readable
     out_dir = job.telemetry.parent.parent
     job.telemetry.parent.mkdir(parents=True, exist_ok=True)
-    scenario = scenario_with_seed(job.scenario, job.seed, out_dir)
-    config = load_config(job.config) if job.config is not None else load_config()
+    scenario = scenario_for_job(job.scenario, job.seed, out_dir, job.perturb_sonar)
+    config = _with_method(load_config(job.config) if job.config is not None else load_config(), job.method)
     with TelemetryWriter(job.telemetry, keep_previous=0) as writer:
         emulate.run_scenario(config, scenario, fast=True, telemetry=writer, out=io.StringIO())
 
@@ -129,9 +230,11 @@ def run_job(job: Job, drive: Callable[[Job], None] = _drive) -> RunMetrics:
     try:
         drive(job)
         trace = load_trace(job.telemetry)
-        return compute_metrics(
+        metrics = compute_metrics(
             trace, _world(job.scenario), planner=_planner(job.scenario, trace.box), scenario=job.name, seed=job.seed
         )
+        metrics.method = metrics.method or job.method or ""  # a daemon that does not say: what was asked
+        return metrics
     except Exception as exc:  # noqa: BLE001  (a broken run is a result, not the end of the campaign)
         return error_metrics(job, f"{type(exc).__name__}: {exc}")
 
@@ -161,6 +264,7 @@ def error_metrics(job: Job, reason: str) -> RunMetrics:
         mean_nees=None,
         compute_ms_p99=None,
         latency_ms_p50=None,
+        method=job.method or "",
     )
 
 
