@@ -59,3 +59,15 @@ def test_start_inside_an_obstacle_is_a_clear_failure() -> None:
     plan = shortest_path(Scene(walls=ROOM, polygons=(square,)), (0.0, 0.0), (3.0, 3.0), radius_m=0.3)
     assert not plan.found
     assert "start" in plan.reason and "inside an obstacle" in plan.reason
+
+
+@pytest.mark.parametrize("radius", [0.3, 0.2, 0.24, 0.26])
+def test_reachable_agrees_with_the_search(radius: float) -> None:
+    # The same 0.5 m gap: closed to the larger discs, open to the smaller; and a walled-off corner.
+    divider = np.array([[[-5.0, 0.0], [-0.25, 0.0]], [[0.25, 0.0], [5.0, 0.0]], [[3.0, 5.0], [5.0, 3.0]]])
+    planner = GridPlanner(Scene(walls=np.concatenate([ROOM, divider])), radius_m=radius)
+    pairs = [((0.0, -3.0), (0.0, 3.0)), ((-4.0, -4.0), (4.0, -1.0)), ((0.0, -3.0), (4.6, 4.6)), ((0.0, 0.0), (0.0, 3.0))]
+    for start, goal in pairs:
+        assert planner.reachable(start, goal) == planner.shortest_path(start, goal).found, (start, goal)
+    assert planner.reachable((-4.0, -4.0), (4.0, -1.0)) and not planner.reachable((0.0, -3.0), (4.6, 4.6))
+    assert not planner.reachable((float("nan"), 0.0), (0.0, 3.0))

@@ -9,6 +9,14 @@ then resumes through the control socket. Checked on the fly (nothing per cycle i
 own memory is flat): one telemetry record per cycle; every applied setpoint pair was sent; from the
 cycle a fault is detected, zero commands, zero applied setpoints and wheels at rest within two periods;
 no resume by itself; no collision; memory (RSS) sampled throughout.
+
+Goals given up (issue 11's figure, 312 of 502 in the 24 h soak of 567d0a6): a goal is given up when
+the chair makes no 0.5 m of progress towards it for STUCK_S while driving. It is judged against the
+goals that are reachable: a disc of the route's hard clearance (`[route] hard_m`, 0.42 m) can go
+from where the chair truly stood when the goal was sent to the goal, on the map (the evaluation's
+grid planner, `GridPlanner.reachable`). A goal the daemon dropped by itself (it had none when the
+driver still did: an arrival inside a hold, a goal cleared by a fault) is counted apart, not as
+given up.
 """
 
 from __future__ import annotations
@@ -28,6 +36,8 @@ from pydantic import TypeAdapter
 from sim_hw.events import schedule_events
 from sim_hw.scenario import Event
 from tests.reliability.harness import DRIVING, FAULT_SCENARIOS, HELD, Supervised, daemon_config
+from wheelchaird.evaluate.planner import GridPlanner
+from wheelchaird.evaluate.scene import scene_from_files
 
 WORLD = FAULT_SCENARIOS / "soak" / "cluttered-hall.toml"
 FAULT_GAP_S = (120.0, 480.0)  # uniform gap between two faults
@@ -75,6 +85,9 @@ class SoakReport:
     collisions: int = 0
     goals: int = 0
     goals_abandoned: int = 0  # no progress for STUCK_S: a new goal instead
+    goals_reachable: int = 0  # a disc of [route] hard_m could go there from where the chair stood
+    goals_abandoned_reachable: int = 0  # given up although reachable (issue 11: under 10 % of the reachable)
+    goals_dropped: int = 0  # the daemon had no goal any more while the driver still did
     arrivals: int = 0
     travelled_m: float = 0.0  # the chair's true path length
     resumes: int = 0
@@ -90,6 +103,11 @@ class SoakReport:
     cycle_ms_p50: float = math.nan
     cycle_ms_p99: float = math.nan
 
+    @property
+    def given_up_share(self) -> float:
+        """Goals given up although reachable, as a share of the reachable goals (NaN: none)."""
+        return self.goals_abandoned_reachable / self.goals_reachable if self.goals_reachable else math.nan
+
     def lines(self) -> list[str]:
         kinds = ", ".join(f"{k} {n}" for k, n in sorted(self.faults_by_kind.items()))
         return [
@@ -104,6 +122,8 @@ class SoakReport:
             f"wrong commands applied      {self.wrong_commands_applied} (of {self.commands_applied} applied)",
             f"collisions                  {self.collisions}",
             f"goals / arrivals / given up {self.goals} / {self.arrivals} / {self.goals_abandoned}; travelled {self.travelled_m:.0f} m; resumes {self.resumes} (refused {self.resumes_refused})",
+            f"given up of reachable       {self.goals_abandoned_reachable} of {self.goals_reachable} reachable goals"
+            f" ({self.given_up_share:.1%}); {self.goals - self.goals_reachable} unreachable; {self.goals_dropped} dropped by the daemon",
             f"localisation lost, re-posed  {self.relocalised}",
             f"cycle errors / crash        {self.cycle_errors} / {self.crashed or 'none'}",
             f"RSS MB start/end            {self.rss_mb_start:.1f} / {self.rss_mb_end:.1f}",
@@ -206,13 +226,20 @@ def soak(hours: float, seed: int = 1, progress: Callable[[str], None] | None = N
         bounds = daemon.building.bounds()
         assert bounds is not None
 
+        reach = GridPlanner(scene_from_files(scenario_path=WORLD), config.route.hard_m)
+        goal_reachable = False  # the current goal's
+
         def new_goal() -> tuple[float, float] | None:
+            nonlocal goal_reachable
             for _ in range(1000):
                 x, y = goal_rng.uniform(bounds[0], bounds[2]), goal_rng.uniform(bounds[1], bounds[3])
                 if daemon.building.contains_free(x, y, 0.9):
                     reply = s.control("goto", x=x, y=y)
                     if reply.get("ok"):
                         report.goals += 1
+                        truth = emulator.world.pose
+                        goal_reachable = reach.reachable((truth.x, truth.y), (x, y))
+                        report.goals_reachable += int(goal_reachable)
                         return (x, y)
             return None
 
@@ -232,6 +259,7 @@ def soak(hours: float, seed: int = 1, progress: Callable[[str], None] | None = N
                 # a new goal when the last one was reached, or when the daemon has none (an arrival
                 # the driver did not see as one, e.g. inside a hold: it resumes to idle then)
                 if previous_mode in ("idle", "arrived") and (goal is None or daemon.modes.goal is None):
+                    report.goals_dropped += int(goal is not None and previous_mode != "arrived")
                     goal = new_goal()
                     best = (math.inf, emulator.now())
                 c0 = time.perf_counter()
@@ -356,6 +384,7 @@ def soak(hours: float, seed: int = 1, progress: Callable[[str], None] | None = N
                         best = (d, now)
                     elif now - best[1] > STUCK_S:
                         report.goals_abandoned += 1
+                        report.goals_abandoned_reachable += int(goal_reachable)
                         goal = new_goal()  # a goal is taken while driving: the old one is dropped
                         best = (math.inf, now)
                 if k % 600 == 0:

@@ -24,6 +24,10 @@ def test_one_simulated_hour_of_random_goals_and_faults() -> None:
     # random goals: the chair drove (arrivals depend on the controller: a chair parked by the governor
     # next to furniture gets a new goal after soak.STUCK_S, see docs/reliability.md)
     assert report.goals >= 3 and report.travelled_m > 20.0, (report.goals, report.travelled_m)
+    # goals given up are judged against the reachable ones (every soak goal has 0.9 m of room)
+    assert 0 < report.goals_reachable <= report.goals
+    assert report.goals_abandoned_reachable <= min(report.goals_abandoned, report.goals_reachable)
+    assert f"{report.goals_abandoned_reachable} of {report.goals_reachable} reachable goals" in "\n".join(report.lines())
     assert report.cycle_errors == 0
     assert not report.problems, report.problems
     assert report.rss_mb_end - report.rss_mb_start < RSS_GROWTH_LIMIT_MB

@@ -24,12 +24,18 @@ the same threshold) turns the staircase into the any-angle polyline the
 chair would drive. The result is within about a cell per corner of the
 continuous optimum. Pure numpy + heapq: no SciPy needed for grids of a few
 hundred thousand cells.
+
+`reachable(start, goal)` answers only whether a path exists: the grid's
+4-connected free regions, labelled once (every 16-connected move that A*
+may take passes through free 4-neighbours, so the regions are exactly what
+A* can join), then two look-ups per question.
 """
 
 from __future__ import annotations
 
 import heapq
 import math
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -97,6 +103,7 @@ class GridPlanner:
         self._width = self.nx + 2 * _PAD
         self._free = bytearray(free.ravel().tobytes())
         self._moves = _moves(self._width)
+        self._regions: list[int] | None = None  # 4-connected free region of each cell, built when asked
 
     # grid <-> world --------------------------------------------------------
     def _cell(self, xy: np.ndarray) -> tuple[int, int] | None:
@@ -174,6 +181,40 @@ class GridPlanner:
             i = i + 1 + (int(visible[-1]) if len(visible) else 0)
             kept.append(i)
         return points[kept]
+
+    def _region_labels(self) -> list[int]:
+        if self._regions is None:
+            free, width = self._free, self._width
+            labels = [0] * len(free)
+            region = 0
+            for seed in range(len(free)):
+                if not free[seed] or labels[seed]:
+                    continue
+                region += 1
+                labels[seed] = region
+                todo = deque([seed])
+                while todo:
+                    node = todo.popleft()
+                    for nxt in (node + 1, node - 1, node + width, node - width):
+                        if free[nxt] and not labels[nxt]:  # the padding is never free: no bounds checks
+                            labels[nxt] = region
+                            todo.append(nxt)
+            self._regions = labels
+        return self._regions
+
+    def reachable(self, start: tuple[float, float] | np.ndarray, goal: tuple[float, float] | np.ndarray) -> bool:
+        """Whether the disc can go from start to goal (as `shortest_path(...).found`, without the search)."""
+        ends = []
+        for xy in (start, goal):
+            xy = np.asarray(xy, dtype=float)[:2]
+            if not np.all(np.isfinite(xy)):
+                return False
+            flat = self._snap(xy)
+            if flat is None:
+                return False
+            ends.append(flat)
+        labels = self._region_labels()
+        return labels[ends[0]] == labels[ends[1]]
 
     def shortest_path(self, start: tuple[float, float] | np.ndarray, goal: tuple[float, float] | np.ndarray) -> PlannedPath:
         """The shortest path from start to goal (world xy), or `found=False` with the reason."""
