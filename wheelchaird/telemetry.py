@@ -18,6 +18,11 @@ Writing:
 - an existing file is never overwritten: it is renamed to `FILE.1` (and
   `FILE.1` to `FILE.2`, ...; `keep_previous` of them are kept), so the record
   of the run before a crash and restart survives the restart;
+- a file that would grow beyond `max_bytes` (50 MB by default; a cycle line is
+  about 700 B, some 60 MB a day at one cycle a second) is rotated the same way
+  mid-run: the new FILE starts with the run's `start` line again, with
+  `"part": 2, 3, ...` added, so each file reads on its own; the `end` line is
+  in the last part. Disk use is at most about (keep_previous + 1) x max_bytes;
 - disk trouble (full, gone) raises `OSError` from the call that hit it: the
   daemon decides (log `telemetry_failed` once and drive on without it: the
   record is not a safety function).
@@ -54,6 +59,9 @@ class TelemetrySettings(BaseModel):
     fsync: bool = Field(default=False, description="fsync after every line (survives power loss)")
     keep_previous: int = Field(
         default=3, ge=0, description="older files kept as FILE.1 .. FILE.n; 0: overwrite"
+    )
+    max_bytes: int = Field(
+        default=50_000_000, ge=0, description="rotate a file growing beyond this mid-run (bytes); 0: never"
     )
 
 
@@ -103,14 +111,22 @@ class TelemetryWriter:
         every_n: int = 1,
         fsync: bool = False,
         keep_previous: int = 3,
+        max_bytes: int = 0,
     ) -> None:
         if every_n < 1:
             raise ValueError(f"telemetry: every_n must be >= 1, got {every_n}")
+        if max_bytes < 0:
+            raise ValueError(f"telemetry: max_bytes must be >= 0, got {max_bytes}")
         self.path = Path(path)
         self.every_n = every_n
         self.fsync = fsync
+        self.keep_previous = keep_previous
+        self.max_bytes = max_bytes
         _rotate(self.path, keep_previous)
         self._file: IO[str] | None = open(self.path, "w", encoding="utf-8")  # noqa: SIM115
+        self._bytes = 0  # in the current file
+        self._header: str | None = None  # the start line as written, for the next part
+        self.part = 1
         self._started = False
         self._ended = False
         self._cycles_seen = 0
@@ -126,17 +142,40 @@ class TelemetryWriter:
             every_n=settings.every_n,
             fsync=settings.fsync,
             keep_previous=settings.keep_previous,
+            max_bytes=settings.max_bytes,
         )
 
     def _write(self, obj: Mapping[str, Any]) -> None:
         if self._file is None:
             raise RuntimeError(f"telemetry {self.path}: writer is closed")
         line = _dumps(obj) + "\n"  # serialise first: a bad record writes nothing
+        size = len(line.encode("utf-8"))
+        if self.max_bytes and self._header is not None and self._bytes + size > self.max_bytes:
+            self._next_part()
+        self._put(line, size)
+
+    def _put(self, line: str, size: int) -> None:
+        assert self._file is not None
         self._file.write(line)
         self._file.flush()
         if self.fsync:
             os.fsync(self._file.fileno())
+        self._bytes += size
         self.lines_written += 1
+
+    def _next_part(self) -> None:
+        """The file is full: rotate it like an earlier run's and go on in a new one, header first."""
+        assert self._file is not None and self._header is not None
+        self._file.close()
+        self._file = None
+        _rotate(self.path, self.keep_previous)
+        self._file = open(self.path, "w", encoding="utf-8")  # noqa: SIM115
+        self._bytes = 0
+        self.part += 1
+        header = json.loads(self._header)
+        header["part"] = self.part
+        line = _dumps(header) + "\n"
+        self._put(line, len(line.encode("utf-8")))
 
     def start(self, header: Mapping[str, Any]) -> None:
         """The first line: `{"type": "start", "version": 1, **header}`."""
@@ -146,6 +185,7 @@ class TelemetryWriter:
             if key in header and header[key] != fixed:
                 raise ValueError(f"telemetry header: {key} must be {fixed!r}, got {header[key]!r}")
         self._write({"type": "start", "version": VERSION, **header})
+        self._header = _dumps({"type": "start", "version": VERSION, **header})
         self._started = True
 
     def cycle(self, record: Mapping[str, Any]) -> bool:

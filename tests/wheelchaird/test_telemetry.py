@@ -298,3 +298,29 @@ def test_end_may_carry_more_fields_but_not_another_type(tmp_path: Path) -> None:
             writer.end("arrived", 1.0, "", type="cycle")
         writer.end("arrived", 1.0, "", distance_m=0.12)
     assert read_telemetry(path).end == {"type": "end", "result": "arrived", "t": 1.0, "reason": "", "distance_m": 0.12}
+
+
+def test_a_file_rotates_by_size_mid_run_and_each_part_reads_on_its_own(tmp_path: Path) -> None:
+    """Issue 12 item 10: a chair on all day wrote 60 MB a day into one file, rotated only at start."""
+    path = tmp_path / "telemetry.jsonl"
+    with TelemetryWriter(path, keep_previous=2, max_bytes=4000) as writer:
+        writer.start(HEADER)
+        for k in range(40):  # about 340 B a line: 13 600 B, four parts
+            writer.cycle(_cycle(k))
+        writer.end("arrived", 40.0)
+    assert writer.part == 4
+    sizes = [p.stat().st_size for p in (path, path.with_name("telemetry.jsonl.1"), path.with_name("telemetry.jsonl.2"))]
+    assert all(size <= 4000 for size in sizes), sizes
+    assert not path.with_name("telemetry.jsonl.3").exists()  # keep_previous bounds the disk
+    last, before = read_telemetry(path), read_telemetry(path.with_name("telemetry.jsonl.1"))
+    assert last.header["part"] == 4 and before.header["part"] == 3
+    assert last.header["footprint"] == HEADER["footprint"]
+    assert last.end is not None and last.end["result"] == "arrived" and before.end is None
+    assert before.cycles[-1]["k"] + 1 == last.cycles[0]["k"]  # no cycle lost between parts
+    assert last.cycles[-1]["k"] == 39
+
+
+def test_the_default_rotates_at_50_mb() -> None:
+    assert TelemetrySettings().max_bytes == 50_000_000
+    with pytest.raises(ValueError, match="max_bytes"):
+        TelemetrySettings.model_validate({"max_bytes": -1})
