@@ -84,6 +84,16 @@ def _pct(xs: list[float], p: float) -> float:
     return s[min(len(s) - 1, int(p / 100.0 * len(s)))]
 
 
+TARGET_P99_MS = 0.25
+
+
+def target_verdict(p99_ms: float, target_ms: float = TARGET_P99_MS) -> str:
+    """The target beside the figure, and whether it was met: a missed target says so."""
+    if p99_ms < target_ms:
+        return f"target total p99 < {target_ms:g} ms: met ({p99_ms:.4f} ms)"
+    return f"target total p99 < {target_ms:g} ms: MISSED ({p99_ms:.4f} ms, {p99_ms / target_ms:.1f} x the target)"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--cycles", type=int, default=20000)
@@ -99,8 +109,8 @@ def main() -> None:
             print(
                 f"  {stage:<20} p50 {statistics.median(xs):.4f} ms  p99 {_pct(xs, 99):.4f} ms  max {max(xs):.3f} ms"
             )
+        print(f"  {target_verdict(_pct(t['total'], 99))}")
     print("total = wall time; total_cpu = this thread's CPU time (immune to preemption by other processes)")
-    print("target: total p99 < 0.25 ms")
 
 
 if __name__ == "__main__":

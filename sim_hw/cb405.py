@@ -72,7 +72,7 @@ class Cb405Firmware(RegisterBoard):
         manual_max_mm_s: float = 250.0,
         manual_turn_mm_s: float = 125.0,
         battery_low_mv: int = 22000,
-        log_size: int = 100_000,
+        log_size: int = 4096,
     ) -> None:
         if not (manual_max_mm_s > 0 and manual_turn_mm_s >= 0):
             raise ValueError("cb405: manual_max_mm_s must be > 0 and manual_turn_mm_s >= 0")
@@ -80,7 +80,8 @@ class Cb405Firmware(RegisterBoard):
         self.manual_max_mm_s = float(manual_max_mm_s)
         self.manual_turn_mm_s = float(manual_turn_mm_s)
         self.battery_low_mv = int(battery_low_mv)
-        # Every setpoint pair applied in AUTO, bounded; `commands_applied` counts them all.
+        # The last `log_size` setpoint pairs applied in AUTO (about 80 B each: 330 kB, not a soak's
+        # every cycle); `commands_applied` counts them all.
         self.applied_commands: deque[AppliedCommand] = deque(maxlen=log_size)
         self.commands_applied = 0
         self.resets = 0

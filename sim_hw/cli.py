@@ -41,7 +41,7 @@ def main(argv: list[str] | None = None) -> int:
             emulator = Emulator.from_scenario(args.scenario, args.chair, realtime=True, line_settings=settings)
         else:
             emulator = Emulator.empty_room(args.chair, realtime=True, line_settings=settings)
-        return serve(emulator, {"cb405": args.cb405, "pic": args.pic})
+        return serve(emulator, {"cb405": args.cb405, "pic": args.pic}, announce=sys.stdout)
     except (ScenarioError, FileExistsError, OSError, ValueError) as exc:
         print(f"wheelchair-sim: {exc}", file=sys.stderr)
         return 2

@@ -20,6 +20,7 @@ import termios
 import tty
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TextIO
 
 import serial
 
@@ -44,6 +45,8 @@ class _Pty:
 def _check_link(link: Path) -> None:
     if link.exists() and not link.is_symlink():
         raise FileExistsError(f"serve: {link} exists and is not a symlink; not replacing it")
+    if not link.parent.is_dir():  # a typo in the path should not grow folders
+        raise FileNotFoundError(f"serve: {link}: the directory {link.parent} does not exist")
 
 
 def _plug(pty: _Pty) -> None:
@@ -54,7 +57,6 @@ def _plug(pty: _Pty) -> None:
     pty.master_fd, pty.slave_fd = master_fd, slave_fd
     if pty.link.is_symlink():
         pty.link.unlink()
-    pty.link.parent.mkdir(parents=True, exist_ok=True)
     pty.link.symlink_to(os.ttyname(slave_fd))
 
 
@@ -158,9 +160,14 @@ class PtyServer:
             self.close()
 
 
-def serve(emulator: Emulator, links: dict[str, Path]) -> int:
-    """Run until SIGINT/SIGTERM; returns the exit status."""
+def serve(emulator: Emulator, links: dict[str, Path], announce: TextIO | None = None) -> int:
+    """Run until SIGINT/SIGTERM; returns the exit status. `announce`: where to say what it serves."""
     server = PtyServer(emulator, links)
+    if announce is not None:
+        for pty in server.ptys:
+            announce.write(f"wheelchair-sim serve: {pty.board} on {pty.link} -> {os.readlink(pty.link)}\n")
+        announce.write("wheelchair-sim serve: 8N1, real time; Ctrl-C or SIGTERM stops it and removes the links\n")
+        announce.flush()
     previous = {sig: signal.signal(sig, server.stop) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         server.run()

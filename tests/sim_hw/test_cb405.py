@@ -517,3 +517,13 @@ def test_the_plant_is_obeyed_again_after_a_write_changes_what_it_forces(bench: B
     bench.transact(write_holding_request(1, CB405_HOLDING, "JOY_DEADBAND", 50), 0.2)
     bench.board.advance(0.3)  # the same joystick is now deflected: MANUAL takes over
     assert bench.board.mode == Mode.MANUAL
+
+
+def test_a_long_run_keeps_the_applied_command_log_bounded(bench: Bench) -> None:
+    """Issue 12 item 11: 80 B a cycle, kept for a whole soak (100 000 entries); now the last 4096."""
+    bench.mode(Mode.AUTO, 0.0)
+    for seq in range(1, 10_001):
+        bench.command(0.1, 0.1, seq & 0xFFFF, seq * 0.001)
+    assert bench.board.commands_applied == 10_000
+    assert len(bench.board.applied_commands) == 4096
+    assert bench.board.applied_commands[-1].seq == 10_000

@@ -118,3 +118,29 @@ def test_an_unplugged_board_vanishes_from_its_path_and_comes_back(tmp_path: Path
         code = process.wait(timeout=20)
     assert code == 0
     assert not cb405_link.is_symlink() and not pic_link.is_symlink()
+
+
+def test_serve_says_what_it_serves_and_grows_no_folders(tmp_path: Path) -> None:
+    """Issue 12 item 11: it created missing parent folders silently and printed nothing at start."""
+    missing = tmp_path / "no-such-dir" / "cb405"
+    result = subprocess.run(
+        [sys.executable, "-m", "sim_hw.cli", "serve", "--cb405", str(missing), "--pic", str(tmp_path / "pic")],
+        cwd=ROOT, capture_output=True, text=True, timeout=60,
+    )
+    assert result.returncode == 2
+    assert result.stderr.count("\n") == 1 and str(missing.parent) in result.stderr and "does not exist" in result.stderr
+    assert not missing.parent.exists() and not (tmp_path / "pic").is_symlink()
+    cb405_link, pic_link = tmp_path / "cb405", tmp_path / "pic"
+    process = subprocess.Popen(
+        [sys.executable, "-m", "sim_hw.cli", "serve", "--cb405", str(cb405_link), "--pic", str(pic_link)],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    try:
+        assert process.stdout is not None
+        first = process.stdout.readline()
+        second = process.stdout.readline()
+    finally:
+        process.send_signal(signal.SIGTERM)
+        process.wait(timeout=20)
+    assert first.startswith(f"wheelchair-sim serve: cb405 on {cb405_link} -> /dev/pts/"), first
+    assert second.startswith(f"wheelchair-sim serve: pic on {pic_link} -> /dev/pts/"), second
