@@ -1,0 +1,269 @@
+"""The map precomputed once for the particle filter: the range a sonar cone would hear from each grid cell and bearing.
+
+`RayTable.build` casts, from the centre of every grid cell, a fan of rays
+(every `RAY_STEP_RAD`) and keeps each ray's first surface and whether that
+surface would echo at the ray's incidence (the specular cut-off); walls hide
+what lies behind them because only the first hit counts. Corners and free
+wall ends (the "edge points") echo from any direction when nothing lies
+between them and the cell. For each of `BINS` bearings the cone of the
+filter's configured half-angle then hears the nearest of those echoes: the
+nearest echoing ray inside it, or the nearest visible edge point inside it.
+An update of the filter is then a table lookup per particle and sensor.
+
+The table depends on the map's surfaces, the beam's half-angle and specular
+cut-off, the cell size and the range cap; `key()` hashes all of them, and
+`load_or_build` keeps built tables as `.npz` files under a cache directory.
+Ranges are stored as uint16 millimetres; `NO_ECHO` marks "nothing within the
+cap". Everything is numpy over all cells at once; nothing loops in Python
+over cells.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+import tempfile
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import structlog
+
+log = structlog.get_logger(__name__)
+
+# Bearings the table is kept for (every 5 degrees) and the ray fan behind them (every 2.5 degrees).
+BINS = 72
+RAY_STEP_RAD = 2.0 * math.pi / (2 * BINS)
+BIN_STEP_RAD = 2.0 * math.pi / BINS
+NO_ECHO = np.uint16(65535)
+# Two map segments meeting at less than this angle are one straight wall: no corner echo there.
+_COLLINEAR_RAD = math.radians(5.0)
+_SAME_POINT_M = 1e-6
+_FORMAT = 2  # bump when the table's meaning changes: old cache files are then rebuilt
+
+
+@dataclass(frozen=True)
+class BeamGeometry:
+    """What the filter assumes about its sonars (its own configuration, not the emulator's truth)."""
+
+    half_angle_rad: float
+    specular_rad: float
+    max_range_m: float
+    cell_m: float = 0.05
+
+
+def edge_points(segments: np.ndarray) -> np.ndarray:
+    """Corners and free wall ends of a set of segments (N, 4): every end that is not a collinear junction."""
+    points: list[tuple[float, float]] = []
+    for i in range(len(segments)):
+        d_i = segments[i, 2:] - segments[i, :2]
+        for end in (0, 1):
+            p = segments[i, 2 * end : 2 * end + 2]
+            joined = corner = False
+            for j in range(len(segments)):
+                if j == i:
+                    continue
+                for other in (0, 1):
+                    if math.dist(p, segments[j, 2 * other : 2 * other + 2]) < _SAME_POINT_M:
+                        d_j = segments[j, 2:] - segments[j, :2]
+                        cross = abs(d_i[0] * d_j[1] - d_i[1] * d_j[0])
+                        sine = min(1.0, cross / (np.linalg.norm(d_i) * np.linalg.norm(d_j)))
+                        joined = True
+                        corner |= math.asin(sine) >= _COLLINEAR_RAD
+            if (corner or not joined) and not any(math.dist(p, q) < _SAME_POINT_M for q in points):
+                points.append((float(p[0]), float(p[1])))
+    return np.asarray(points, dtype=float).reshape(-1, 2)
+
+
+def _inside_polygon(px: np.ndarray, py: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """Even-odd test of many points against one polygon (K, 2)."""
+    inside = np.zeros(px.shape, dtype=bool)
+    n = len(pts)
+    for i in range(n):
+        x1, y1 = pts[i]
+        x2, y2 = pts[(i + 1) % n]
+        if y1 == y2:
+            continue
+        crosses = (y1 > py) != (y2 > py)
+        xc = x1 + (py - y1) * (x2 - x1) / (y2 - y1)
+        inside ^= crosses & (px < xc)
+    return inside
+
+
+class RayTable:
+    """Per grid cell and bearing bin, the range (mm) the filter's sonar cone hears there; and a free-space mask."""
+
+    def __init__(self, ranges_mm: np.ndarray, free: np.ndarray, x0: float, y0: float, geometry: BeamGeometry) -> None:
+        self.ranges_mm = ranges_mm  # (ny, nx, BINS) uint16
+        self.free = free  # (ny, nx) bool: inside the map's outline and outside every known polygon
+        self.x0 = float(x0)
+        self.y0 = float(y0)
+        self.geometry = geometry
+        self.ny, self.nx = free.shape
+        self._flat = ranges_mm.reshape(-1)
+
+    # -- lookups (vectorised over particles x sensors) --------------------------------------------
+    def cells(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Flat cell index of each point and whether it lies on the grid at all."""
+        cell = self.geometry.cell_m
+        ix = np.rint((x - self.x0) / cell).astype(np.int64)
+        iy = np.rint((y - self.y0) / cell).astype(np.int64)
+        on = (ix >= 0) & (ix < self.nx) & (iy >= 0) & (iy < self.ny)
+        return np.where(on, iy * self.nx + ix, 0), on
+
+    def expected(self, x: np.ndarray, y: np.ndarray, heading: np.ndarray) -> np.ndarray:
+        """Range (m) a cone at (x, y) pointing along `heading` hears; inf for no echo or off the grid."""
+        flat, on = self.cells(x, y)
+        b = np.rint(heading / BIN_STEP_RAD).astype(np.int64) % BINS
+        mm = self._flat[flat * BINS + b]
+        out = mm.astype(np.float64) * 0.001
+        out[(mm == NO_ECHO) | ~on] = np.inf
+        return out
+
+    def is_free(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Whether each point is a place the chair's axle can be (on the map, outside known furniture)."""
+        flat, on = self.cells(x, y)
+        return on & self.free.reshape(-1)[flat]
+
+    # -- building ---------------------------------------------------------------------------------
+    @staticmethod
+    def key(segments: np.ndarray, polygons: Sequence[np.ndarray], geometry: BeamGeometry) -> str:
+        """A hash of everything the table depends on: the cache file's name."""
+        h = hashlib.sha256()
+        h.update(f"v{_FORMAT} {BINS} {geometry.half_angle_rad!r} {geometry.specular_rad!r} "
+                 f"{geometry.max_range_m!r} {geometry.cell_m!r}".encode())
+        h.update(np.ascontiguousarray(segments, dtype=np.float64).tobytes())
+        for p in polygons:
+            h.update(b"|" + np.ascontiguousarray(p, dtype=np.float64).tobytes())
+        return h.hexdigest()[:24]
+
+    @classmethod
+    def build(cls, segments: np.ndarray, polygons: Sequence[np.ndarray], geometry: BeamGeometry) -> RayTable:
+        """Cast every cell's ray fan against the map (see the module doc)."""
+        seg = np.asarray(segments, dtype=np.float64).reshape(-1, 4)
+        cell = geometry.cell_m
+        cap = geometry.max_range_m
+        xs = np.concatenate([seg[:, 0], seg[:, 2]]) if len(seg) else np.zeros(1)
+        ys = np.concatenate([seg[:, 1], seg[:, 3]]) if len(seg) else np.zeros(1)
+        x0, y0 = math.floor(xs.min() / cell) * cell - cell, math.floor(ys.min() / cell) * cell - cell
+        nx = int(math.ceil((xs.max() - x0) / cell)) + 2
+        ny = int(math.ceil((ys.max() - y0) / cell)) + 2
+        gx, gy = np.meshgrid(x0 + cell * np.arange(nx), y0 + cell * np.arange(ny))
+        px, py = gx.reshape(-1), gy.reshape(-1)
+        free = (px >= xs.min()) & (px <= xs.max()) & (py >= ys.min()) & (py <= ys.max())
+        for poly in polygons:
+            free &= ~_inside_polygon(px, py, np.asarray(poly, dtype=float))
+        rays = 2 * BINS
+        angles = RAY_STEP_RAD * np.arange(rays)
+        first = np.full((px.size, rays), np.inf, dtype=np.float32)
+        heard = np.zeros((px.size, rays), dtype=bool)
+        cos_spec = math.cos(geometry.specular_rad)
+        reach = cap + 0.5  # a segment farther than this from every cell of a subset cannot matter
+        for x1, y1, x2, y2 in seg:
+            ex, ey = x2 - x1, y2 - y1
+            length = math.hypot(ex, ey)
+            nxn, nyn = -ey / length, ex / length
+            near = np.nonzero((px >= min(x1, x2) - reach) & (px <= max(x1, x2) + reach)
+                              & (py >= min(y1, y2) - reach) & (py <= max(y1, y2) + reach))[0]
+            apx = (x1 - px[near]).astype(np.float32)
+            apy = (y1 - py[near]).astype(np.float32)
+            for j, a in enumerate(angles):
+                dx, dy = math.cos(a), math.sin(a)
+                den = dx * ey - dy * ex
+                if abs(den) < 1e-12:
+                    continue  # the ray runs along the segment: it never meets its face
+                inv = 1.0 / den
+                r = (apx * ey - apy * ex) * inv
+                u = (apx * dy - apy * dx) * inv
+                hit = (r > 0.0) & (u >= 0.0) & (u <= 1.0) & (r < reach)
+                idx = near[hit]
+                rr = r[hit]
+                closer = rr < first[idx, j]
+                idx, rr = idx[closer], rr[closer]
+                first[idx, j] = rr
+                heard[idx, j] = abs(dx * nxn + dy * nyn) >= cos_spec - 1e-12
+        echo = np.where(heard, first, np.inf)
+        # The cone of bin k holds the rays 2k - m .. 2k + m.
+        m = int(round(geometry.half_angle_rad / RAY_STEP_RAD))
+        best = echo.copy()
+        for off in range(1, m + 1):
+            np.minimum(best, np.roll(echo, off, axis=1), out=best)
+            np.minimum(best, np.roll(echo, -off, axis=1), out=best)
+        table = best[:, ::2]
+        del best, echo, heard
+        cls._add_edges(table, px, py, seg, geometry)
+        table = np.where(table <= cap, np.rint(table * 1000.0), NO_ECHO).astype(np.uint16)
+        return cls(table.reshape(ny, nx, BINS), free.reshape(ny, nx), x0, y0, geometry)
+
+    @staticmethod
+    def _add_edges(table: np.ndarray, px: np.ndarray, py: np.ndarray, seg: np.ndarray,
+                   geometry: BeamGeometry) -> None:
+        """Corners and free ends echo at any incidence: the nearest visible one inside each cone."""
+        h = geometry.half_angle_rad
+        for ex, ey in edge_points(seg):
+            vx, vy = ex - px, ey - py
+            dist = np.hypot(vx, vy)
+            near = np.nonzero((dist <= geometry.max_range_m) & (dist > 1e-6))[0]
+            if not near.size:
+                continue
+            d = dist[near]
+            bearing = np.arctan2(vy[near], vx[near])
+            # Visible when no segment crosses the open path cell -> point: the first hit of the ray
+            # towards it (the fan ray nearest its bearing, or an exact test against every segment).
+            hidden = np.zeros(near.size, dtype=bool)
+            ax, ay = px[near], py[near]
+            for x1, y1, x2, y2 in seg:
+                if min(math.dist((ex, ey), (x1, y1)), math.dist((ex, ey), (x2, y2))) < _SAME_POINT_M:
+                    continue  # its own segments end there
+                sx, sy = x2 - x1, y2 - y1
+                qx, qy = ex - ax, ey - ay  # path direction (not normalised)
+                den = qx * sy - qy * sx
+                ok = np.abs(den) > 1e-12
+                den = np.where(ok, den, 1.0)
+                t = ((x1 - ax) * sy - (y1 - ay) * sx) / den  # along the path, 0..1
+                u = ((x1 - ax) * qy - (y1 - ay) * qx) / den  # along the segment, 0..1
+                hidden |= ok & (t > 1e-6) & (t < 1.0 - 1e-6) & (u >= -1e-9) & (u <= 1.0 + 1e-9)
+            vis = ~hidden
+            if not vis.any():
+                continue
+            cells = near[vis]
+            d, bearing = d[vis].astype(np.float32), bearing[vis]
+            centre = np.rint(bearing / BIN_STEP_RAD).astype(np.int64)
+            span = int(math.ceil(h / BIN_STEP_RAD)) + 1
+            for off in range(-span, span + 1):
+                k = centre + off
+                diff = np.abs((bearing - k * BIN_STEP_RAD + math.pi) % (2.0 * math.pi) - math.pi)
+                inside = diff <= h
+                kk = k[inside] % BINS
+                cc = cells[inside]
+                table[cc, kk] = np.minimum(table[cc, kk], d[inside])
+
+    @classmethod
+    def load_or_build(cls, segments: np.ndarray, polygons: Sequence[np.ndarray], geometry: BeamGeometry,
+                      cache_dir: Path | None) -> RayTable:
+        """The table from `cache_dir` if one was built for the same map and beam, else built (and kept)."""
+        name = f"raytable-{cls.key(segments, polygons, geometry)}.npz"
+        path = None if cache_dir is None else Path(cache_dir) / name
+        if path is not None and path.is_file():
+            try:
+                with np.load(path) as data:
+                    return cls(data["ranges_mm"], data["free"], float(data["x0"]), float(data["y0"]), geometry)
+            except (OSError, ValueError, KeyError) as exc:
+                log.warning("raytable_cache_unreadable", path=str(path), error=str(exc))
+        table = cls.build(segments, polygons, geometry)
+        if path is not None:
+            table.save(path)
+        return table
+
+    def save(self, path: Path) -> None:
+        """Write the table atomically (a temporary file renamed over the name); a failure is only logged."""
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+            with os.fdopen(fd, "wb") as f:
+                np.savez(f, ranges_mm=self.ranges_mm, free=self.free, x0=self.x0, y0=self.y0)
+            os.replace(tmp, path)
+        except OSError as exc:
+            log.warning("raytable_cache_not_written", path=str(path), error=str(exc))
