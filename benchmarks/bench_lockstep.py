@@ -1,6 +1,6 @@
 """Lock-step throughput of the whole stack (daemon + emulator + bytes on the emulated wire), with a breakdown.
 
-Run: .venv/bin/python benchmarks/bench_lockstep.py [SCENARIO ...] [--repeat N] [--no-profile] [--top K]
+Run: .venv/bin/python benchmarks/bench_lockstep.py [SCENARIO ...] [--repeat N] [--no-profile] [--top K] [--method ekf|pf]
 
 Each scenario (default config/scenarios/paper-fig12.toml and bench-straight)
 is run end to end in lock-step through `wheelchaird.emulate.EmulatedRun`, the
@@ -142,13 +142,20 @@ class EmulatorStopwatch:
         self._saved.clear()
 
 
-def one_run(scenario: Path, telemetry_dir: Path) -> tuple[float, float, int, float, str]:
+COMPUTE_MS: list[float] = []  # the last run's compute_ms of every cycle
+
+
+def one_run(scenario: Path, telemetry_dir: Path, method: str | None = None) -> tuple[float, float, int, float, str]:
     """(wall seconds, CPU seconds, cycles, emulated seconds, outcome) of one lock-step run of the scenario.
 
     Timed from `begin()` (start checks included) to the end of the run; loading
-    the scenario and building the emulator and daemon are not.
+    the scenario and building the emulator and daemon are not. `method`: the
+    [localisation] method (None: the config's).
     """
     config = load_config(DEFAULT_CONFIG)
+    if method is not None:
+        config = config.model_copy(update={"localisation": config.localisation.model_copy(update={"method": method})})
+    COMPUTE_MS.clear()
     with TelemetryWriter(telemetry_dir / f"{scenario.stem}.jsonl", keep_previous=0) as writer:
         run = emulate.EmulatedRun(config, scenario, fast=True, telemetry=writer)
         cycles = 0
@@ -157,7 +164,9 @@ def one_run(scenario: Path, telemetry_dir: Path) -> tuple[float, float, int, flo
         def counted() -> Any:
             nonlocal cycles
             cycles += 1
-            return original()
+            record = original()
+            COMPUTE_MS.append(record.compute_ms)
+            return record
 
         run.daemon.run_cycle = counted  # type: ignore[method-assign]
         t0, c0 = time.perf_counter(), time.process_time()
@@ -204,7 +213,10 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=3, help="timed runs per scenario, the best is printed (default 3)")
     parser.add_argument("--no-profile", action="store_true", help="skip the cProfile breakdown")
     parser.add_argument("--top", type=int, default=0, help="also print the K functions with the most own time")
+    parser.add_argument("--method", action="append", choices=["ekf", "pf"], dest="methods",
+                        help="[localisation] method to run (repeatable; default: ekf and pf side by side)")
     args = parser.parse_args()
+    args.methods = args.methods or ["ekf", "pf"]
     configure_logging("error", sys.stderr)
     print(f"load average at start {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
     with tempfile.TemporaryDirectory(prefix="bench-lockstep-") as name:
@@ -215,23 +227,35 @@ def main() -> None:
 
 def measure(scenario: Path, tmp: Path, args: argparse.Namespace) -> None:
     """The best of `args.repeat` timed runs of one scenario, then (unless --no-profile) its breakdown."""
+    for method in args.methods:
+        measure_method(scenario, tmp, args, method)
+
+
+def measure_method(scenario: Path, tmp: Path, args: argparse.Namespace, method: str) -> None:
+    """measure() for one [localisation] method."""
     best: tuple[float, float, int, float, str] | None = None
     walls = []
+    compute: list[float] = []
     for _ in range(max(1, args.repeat)):
-        result = one_run(scenario, tmp)
+        result = one_run(scenario, tmp, method)
         walls.append(result[0])
+        compute.extend(COMPUTE_MS)
         if best is None or result[0] < best[0]:
             best = result
     assert best is not None
     wall, cpu, cycles, emulated_s, outcome = best
+    ordered = sorted(compute)
+    p50, p99 = ordered[len(ordered) // 2], ordered[min(len(ordered) - 1, int(0.99 * (len(ordered) - 1) + 0.5))]
     print(
-        f"{scenario.stem:16s} {outcome:9s} {cycles:5d} cycles ({emulated_s:6.1f} s emulated) in {wall:6.3f} s wall "
+        f"{scenario.stem + ' ' + method:20s} {outcome:9s} {cycles:5d} cycles ({emulated_s:6.1f} s emulated) in {wall:6.3f} s wall "
         f"({cpu:6.3f} s CPU): {cycles / wall:6.0f} cycles per wall second ({cycles / cpu:6.0f} per CPU second), "
         f"{emulated_s / wall:6.0f} x real time; an hour of driving in {3600 / (cycles / wall):5.1f} s "
         f"(runs: {', '.join(f'{w:.3f}' for w in walls)} s)"
     )
+    print(f"  cycle compute_ms (sense to govern, every cycle of the {len(walls)} runs): p50 {p50:.2f} ms, "
+          f"p99 {p99:.2f} ms, max {ordered[-1]:.2f} ms")
     with EmulatorStopwatch() as watch:
-        s_wall, _, s_cycles, _, _ = one_run(scenario, tmp)
+        s_wall, _, s_cycles, _, _ = one_run(scenario, tmp, method)
     per = 1e3 / max(s_cycles, 1)
     print(f"  split (no profiler, one run): emulator and its ports {watch.seconds * per:.3f} ms a cycle, "
           f"the daemon's own work {(s_wall - watch.seconds) * per:.3f} ms a cycle")
@@ -239,7 +263,7 @@ def measure(scenario: Path, tmp: Path, args: argparse.Namespace) -> None:
         return
     profiler = cProfile.Profile()
     profiler.enable()
-    p_wall, _, p_cycles, _, _ = one_run(scenario, tmp)
+    p_wall, _, p_cycles, _, _ = one_run(scenario, tmp, method)
     profiler.disable()
     stats = pstats.Stats(profiler, stream=io.StringIO())
     parts = breakdown(stats)

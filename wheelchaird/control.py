@@ -5,6 +5,7 @@ within +-1000 m, theta within +-2 pi rad; extra fields are refused):
 
     {"cmd": "status"}
     {"cmd": "pose", "x": -6.0, "y": -5.0, "theta": 3.14159}   where the chair stands now
+    {"cmd": "pose", "x": -6.0, "y": -5.0, "theta": 3.14159, "sd_xy": 0.5, "sd_theta": 0.3}   ... this unsure
     {"cmd": "goto", "x": 2.0, "y": 0.0}
     {"cmd": "stop"}
     {"cmd": "manual"}
@@ -113,6 +114,10 @@ Coordinate = Annotated[FiniteFloat, AfterValidator(_coordinate)]
 Heading = Annotated[FiniteFloat, AfterValidator(_heading)]
 
 
+# The widest position uncertainty a pose may be given with (m): a building, not a city.
+MAX_SD_XY_M = 10.0
+
+
 class _Request(BaseModel):
     model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
 
@@ -122,12 +127,18 @@ class StatusRequest(_Request):
 
 
 class PoseRequest(_Request):
-    """Where the chair stands now (world frame, m and rad): the EKF restarts from it."""
+    """Where the chair stands now (world frame, m and rad), and how unsure that is: the estimator restarts from it.
+
+    sd_xy / sd_theta: standard deviations of the position (m) and heading (rad); left out, the
+    configured start uncertainty ([ekf] p0). The particle filter seeds its cloud that wide.
+    """
 
     cmd: Literal["pose"]
     x: Coordinate
     y: Coordinate
     theta: Heading
+    sd_xy: FiniteFloat | None = Field(default=None, gt=0.0, le=MAX_SD_XY_M)
+    sd_theta: FiniteFloat | None = Field(default=None, gt=0.0, le=math.pi)
 
 
 class GotoRequest(_Request):

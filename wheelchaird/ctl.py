@@ -2,6 +2,7 @@
 
     wheelchairctl status                  mode, pose, covariance, goal, distance to go, boards
     wheelchairctl pose X Y THETA          where the chair stands now (m, m, rad; or e.g. 90deg)
+        [--sd-xy M] [--sd-theta RAD]      ... and how unsure that is (standard deviations)
     wheelchairctl goto X Y                drive there (m)
     wheelchairctl stop | manual | resume
     options: --socket PATH (default /run/wheelchaird/control.sock or $WHEELCHAIRD_SOCKET),
@@ -92,6 +93,20 @@ def _metres(text: str) -> float:
     return value
 
 
+def _positive_metres(text: str) -> float:
+    value = _metres(text)
+    if not value > 0.0:
+        raise argparse.ArgumentTypeError(f"must be > 0: {text!r}")
+    return value
+
+
+def _positive_angle(text: str) -> float:
+    value = _angle(text)
+    if not 0.0 < value <= math.pi:
+        raise argparse.ArgumentTypeError(f"must be > 0 and at most pi: {text!r}")
+    return value
+
+
 def _options(parser: argparse.ArgumentParser, defaults: bool) -> None:
     # The sub-commands take the options too (`wheelchairctl status --json`), but with
     # SUPPRESS defaults, or they would overwrite what was given before the command.
@@ -122,6 +137,10 @@ def _parser() -> argparse.ArgumentParser:
     pose.add_argument("x", type=_metres)
     pose.add_argument("y", type=_metres)
     pose.add_argument("theta", type=_angle, help="heading: radians, or e.g. 90deg")
+    pose.add_argument("--sd-xy", type=_positive_metres, default=None, metavar="M",
+                      help="how unsure the position is (SD, m; default: the configured start uncertainty)")
+    pose.add_argument("--sd-theta", type=_positive_angle, default=None, metavar="RAD",
+                      help="how unsure the heading is (SD: radians, or e.g. 10deg)")
     goto = sub.add_parser("goto", parents=[common], help="drive to a point")
     goto.add_argument("x", type=_metres)
     goto.add_argument("y", type=_metres)
@@ -135,6 +154,9 @@ def build_request(args: argparse.Namespace) -> dict[str, Any]:
     request: dict[str, Any] = {"cmd": args.cmd}
     for name in ("x", "y", "theta"):
         if hasattr(args, name):
+            request[name] = getattr(args, name)
+    for name in ("sd_xy", "sd_theta"):
+        if getattr(args, name, None) is not None:
             request[name] = getattr(args, name)
     return request
 
@@ -175,7 +197,8 @@ def _board_line(name: str, health: Any) -> str:
 
 def format_status(reply: dict[str, Any]) -> str:
     """The status reply as a few readable lines; fields the daemon left out are skipped."""
-    shown = {"ok", "mode", "reason", "pose", "cov", "goal", "distance_to_goal", "boards", "t", "k", "odom"}
+    shown = {"ok", "mode", "reason", "pose", "cov", "goal", "distance_to_goal", "boards", "t", "k", "odom",
+             "calibration"}
     lines = []
     mode = reply.get("mode", "?")
     reason = reply.get("reason")
@@ -204,6 +227,12 @@ def format_status(reply: dict[str, Any]) -> str:
         lines.append(f"goal      x={_num(goal[0])} m  y={_num(goal[1])} m{tail}")
     elif "goal" in reply:
         lines.append("goal      none")
+    calib = reply.get("calibration")
+    if isinstance(calib, dict):
+        parts = [f"{side} ×{_num(calib.get(side), '.4f')} ±{_num(calib.get('sd_' + side), '.4f')}"
+                 for side in ("left", "right", "track")]
+        state = calib.get("state")
+        lines.append("calib     " + "  ".join(parts) + (f"  ({state})" if state else ""))
     boards = reply.get("boards")
     if isinstance(boards, dict):
         for name, health in boards.items():

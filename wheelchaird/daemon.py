@@ -19,6 +19,7 @@ tries governor-checked slow motions (wheelchaird/escape.py).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import queue
 import threading
@@ -42,9 +43,11 @@ from wheelchaird.chairconfig import load_chair
 from wheelchaird.clock import Clock
 from wheelchaird.config import DaemonConfig
 from wheelchaird.controllers import AvoidController, SeekController, goal_polar
+from wheelchaird.control import MAX_SD_XY_M
 from wheelchaird.cycle import CycleTimer, wait_until
 from wheelchaird.errors import ConfigError
 from wheelchaird.escape import Escape
+from wheelchaird.gather import GatherTurn
 from wheelchaird.governor import (
     EchoMemory,
     Footprint,
@@ -54,6 +57,7 @@ from wheelchaird.governor import (
 )
 from wheelchaird.link import BoardLink, LinkError, transact_all
 from wheelchaird.localisation import Estimator, make_estimator
+from wheelchaird.localisation.calibration import save_calibration
 from wheelchaird.localisation.odometry import Odometry
 from wheelchaird.mapfile import load_map
 from wheelchaird.mapwalls import MapWalls
@@ -93,6 +97,8 @@ MAX_ODOMETRY_GAP_S = 600.0
 MAP_EXPLAINS_M = 0.10
 # Spacing of the map's wall points the governor checks (m): below the lateral margin.
 WALL_SAMPLE_M = 0.02
+# Cycles between two writes of the learnt odometry calibration to the state directory.
+CALIBRATION_SAVE_CYCLES = 60
 # The fault of a chair whose estimate the map keeps contradicting (Localiser.suspect).
 LOST_FAULT = "localisation lost: most sonar readings disagree with the map at the estimate"
 # Walls this near the chair may explain an echo the memory would keep (the sensors sit
@@ -201,6 +207,9 @@ class Daemon:
         self.picture = map_picture(self.building, self.chair)
         self.on_publish: Callable[[dict[str, Any]], None] | None = None
         self._route_drawn: tuple[Any, list[list[float]]] = (None, [])
+        self.gather = GatherTurn(self.governor, self.chair.drive.track_m, enabled=config.localisation.gather_turn)
+        self._calib_saved: tuple[float, ...] | None = None
+        self._calib_due = CALIBRATION_SAVE_CYCLES
         self.pose_known = False
         self.odom_pose: np.ndarray | None = None
         self.cb405: Cb405Client | None = None
@@ -400,9 +409,9 @@ class Daemon:
         the estimator and the odometry restart from it."""
         if not all(math.isfinite(v) for v in (x, y, theta)):
             return _refuse("pose must be finite")
-        for name, sd in (("sd_xy", sd_xy_m), ("sd_theta", sd_theta_rad)):
-            if sd is not None and not (math.isfinite(sd) and sd > 0.0):
-                return _refuse(f"{name} must be a finite number > 0")
+        for name, sd, most in (("sd_xy", sd_xy_m, MAX_SD_XY_M), ("sd_theta", sd_theta_rad, math.pi)):
+            if sd is not None and not (math.isfinite(sd) and 0.0 < sd <= most):
+                return _refuse(f"{name} must be a finite number > 0 and at most {most:g}")
         if not self.building.contains_free(x, y, 0.0):
             return _refuse(f"pose ({x:.2f}, {y:.2f}) is outside the map or inside a known obstacle")
         if self.last_cb405 is None:
@@ -414,6 +423,7 @@ class Daemon:
         self.memory.reset()  # its frame is the odometry's, which just jumped
         if self.router is not None:
             self.router.reset()
+        self.gather.reset()
         self.pose_known = True
         log.info("pose_set", x=x, y=y, theta=theta, sd_xy_m=sd_xy_m, sd_theta_rad=sd_theta_rad)
         return {"ok": True, "pose": [x, y, theta]}
@@ -687,6 +697,10 @@ class Daemon:
         if polled.pic is not None:
             self.localiser.update(list(sensed.present), sensed.ages_s)
         self._sure_now = self._sure()
+        self._calib_due -= 1
+        if self._calib_due <= 0:
+            self._calib_due = CALIBRATION_SAVE_CYCLES
+            self.save_calibration()
         faults = []
         if self.modes.driving and self.localiser.suspect:
             faults.append(LOST_FAULT)  # the goal and the map's walls are placed by a wrong pose
@@ -787,6 +801,11 @@ class Daemon:
         )
         if escaped and self.router is not None:
             self.router.reset()
+        # an unsure chair standing still turns on the spot to hear more walls (never when suspect)
+        unsure = loc.pose is not None and not loc.sure and not self.localiser.suspect
+        dt_s = sensed.step.dt_s if sensed.step is not None else 0.0
+        result, _ = self.gather.apply(result, unsure and not escaped, self.last_wheel, dt_s, sensed.ranges, points,
+                                      plan.seek_phi_rad, seen.explained, sensed.fired)
         if result.reason is not None and result.reason.startswith("non-finite"):
             decision = self.modes.fail(result.reason)  # a NaN anywhere: zero and fault
             log.warning("fault", reason=result.reason)
@@ -861,6 +880,11 @@ class Daemon:
                 boards[name] = {**client.link.summary(), "failures_in_a_row": self.monitor.failures[name]}
         snap["boards"] = boards
         snap["localisation"] = "suspect" if self._was_suspect else ("sure" if self._sure_now else "unsure")
+        snap["method"] = self.localiser.method
+        calib = self.localiser.calibration
+        if calib is not None:
+            snap["calibration"] = {**dataclasses.asdict(calib),
+                                   "state": getattr(self.localiser, "calibration_state", "estimated")}
         if self.timer is not None:
             snap["overruns"] = self.timer.stats.overruns
         self._screen_fields(snap, record)
@@ -884,7 +908,8 @@ class Daemon:
         if cb is not None:
             snap["battery_v"] = cb.battery_mv / 1000.0
             snap["battery_low"] = bool(cb.status & Cb405Status.BATTERY_LOW)
-        snap["calibration"] = record.calib if record is not None else None
+        # the estimator's calibration with its SDs and state (set above), else the record's scale factors
+        snap.setdefault("calibration", record.calib if record is not None else None)
 
     def status(self) -> dict[str, Any]:
         with self._lock:
@@ -939,7 +964,21 @@ class Daemon:
         self._drain_requests()
         self._board_stop()
         self.close_ports()
+        self.save_calibration()
         log.info("stopped", mode=self.modes.mode)
+
+    def save_calibration(self) -> bool:
+        """Keep the estimator's learnt odometry calibration in the state directory (if it changed)."""
+        calib = self.localiser.calibration
+        if calib is None or not self.pose_known:
+            return False
+        values = (calib.left, calib.right, calib.track, calib.sd_left, calib.sd_right, calib.sd_track)
+        if self._calib_saved is not None and max(abs(a - b) for a, b in zip(values, self._calib_saved)) < 1e-4:
+            return False
+        if save_calibration(self.config.localisation.state_dir, calib):
+            self._calib_saved = values
+            return True
+        return False
 
     def close_ports(self) -> None:
         for client in (self.cb405, self.pic):

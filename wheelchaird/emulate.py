@@ -20,7 +20,10 @@ from __future__ import annotations
 
 import itertools
 import math
+import os
+import shutil
 import sys
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
@@ -33,6 +36,8 @@ from wheelchaird.errors import ConfigError
 
 DEFAULT_SCENARIO = Path(__file__).resolve().parent.parent / "config" / "scenarios" / "bench-straight.toml"
 _names = itertools.count(1)
+# The particle filter's map tables of emulated runs (built once per map and beam, kept between runs).
+EMULATED_CACHE = Path(tempfile.gettempdir()) / f"wheelchaird-cache-{os.getuid()}"
 
 # Exit codes of an emulated run.
 EXIT_ARRIVED = 0
@@ -53,15 +58,21 @@ class Outcome:
         return EXIT_ARRIVED if self.result == "arrived" else EXIT_NOT_ARRIVED
 
 
-def emulated_config(config: DaemonConfig, emulator: Emulator, name: str) -> DaemonConfig:
-    """The config with the boards on the emulator's sim:// ports and the scenario's map and tolerance."""
+def emulated_config(config: DaemonConfig, emulator: Emulator, name: str, state_dir: Path | None = None) -> DaemonConfig:
+    """The config with the boards on the emulator's sim:// ports and the scenario's map and tolerance.
+
+    An emulated chair keeps its state (the learnt calibration) in `state_dir`, not the real
+    chair's; the map tables go to a cache shared by the emulated runs of this user.
+    """
     boards = config.boards.model_copy(
         update={
             "cb405": config.boards.cb405.model_copy(update={"port": f"sim://cb405?emulator={name}"}),
             "pic": config.boards.pic.model_copy(update={"port": f"sim://pic?emulator={name}"}),
         }
     )
-    update: dict[str, Any] = {"boards": boards}
+    loc = config.localisation
+    update: dict[str, Any] = {"boards": boards, "localisation": loc.model_copy(update={
+        "state_dir": state_dir, "cache_dir": loc.cache_dir or EMULATED_CACHE})}
     scenario = emulator.scenario
     if scenario is not None:
         update["map"] = Path(scenario.map_path)
@@ -81,6 +92,7 @@ class EmulatedRun:
         telemetry: Any = None,
         status_out: TextIO | None = None,
         emulator_kwargs: dict[str, Any] | None = None,
+        state_dir: Path | None = None,
     ) -> None:
         self.scenario_path = Path(scenario) if scenario is not None else DEFAULT_SCENARIO
         try:
@@ -91,7 +103,10 @@ class EmulatedRun:
             raise ConfigError(str(exc)) from None
         self.name = f"wheelchaird-{next(_names)}"
         self.emulator.register(self.name)
-        self.config = emulated_config(config, self.emulator, self.name)
+        # a run's own state directory (fresh unless given: one run's calibration is not the next's)
+        self._own_state = state_dir is None
+        self.state_dir = Path(tempfile.mkdtemp(prefix="wheelchaird-state-")) if state_dir is None else Path(state_dir)
+        self.config = emulated_config(config, self.emulator, self.name, self.state_dir)
         self.telemetry = telemetry
         self.status_out = status_out
         self.daemon = Daemon(
@@ -117,6 +132,7 @@ class EmulatedRun:
             "footprint": chair.footprint.model_dump(),
             "sensors": [{"name": s.name, "x": s.x, "y": s.y, "theta": s.theta} for s in chair.sensors],
             "goal": list(self.goal),
+            "method": self.config.localisation.method,
         }
 
     def begin(self, goto: bool = True) -> None:
@@ -167,6 +183,8 @@ class EmulatedRun:
             self.status_out.write("\n")
             self._status_shown = False
         self.emulator.close()
+        if self._own_state:
+            shutil.rmtree(self.state_dir, ignore_errors=True)
         return outcome
 
     def boards_summary(self) -> str:

@@ -60,3 +60,8 @@ def cycles(run: EmulatedRun, n: int) -> list[CycleRecord]:
 
 def moved_m(a: tuple[float, float, float], b: tuple[float, float, float]) -> float:
     return ((a[0] - b[0]) ** 2 + (a[1] - b[1]) ** 2) ** 0.5
+
+
+def with_method(cfg: DaemonConfig, method: str, **localisation: Any) -> DaemonConfig:
+    """The config with `[localisation] method` (and any other [localisation] keys) set."""
+    return cfg.model_copy(update={"localisation": cfg.localisation.model_copy(update={"method": method, **localisation})})

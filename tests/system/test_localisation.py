@@ -5,8 +5,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
+
 from firmware_protocol.registers import Mode
-from tests.system.harness import MAPS, cycles, start
+from tests.system.harness import MAPS, config, cycles, start, with_method
+
+METHODS = pytest.mark.parametrize("method", ["ekf", "pf"])
 
 
 def _wrong_start(tmp_path: Path, dx: float) -> Path:
@@ -27,8 +31,9 @@ initial_pose_error = {{ x = {dx}, y = 0.0, theta = 0.0 }}
     return path
 
 
-def test_a_confidently_wrong_estimate_stops_the_chair_until_a_pose_is_given(tmp_path: Path) -> None:
-    run = start(_wrong_start(tmp_path, 1.5), goto=True)
+@METHODS
+def test_a_confidently_wrong_estimate_stops_the_chair_until_a_pose_is_given(tmp_path: Path, method: str) -> None:
+    run = start(_wrong_start(tmp_path, 1.5), with_method(config(), method), goto=True)
     try:
         records = cycles(run, 15)
         lost = [r for r in records if r.mode == "fault"]
@@ -51,8 +56,9 @@ def test_a_confidently_wrong_estimate_stops_the_chair_until_a_pose_is_given(tmp_
         run.finish()
 
 
-def test_a_small_start_error_is_corrected_not_called_lost(tmp_path: Path) -> None:
-    run = start(_wrong_start(tmp_path, 0.15), goto=True)
+@METHODS
+def test_a_small_start_error_is_corrected_not_called_lost(tmp_path: Path, method: str) -> None:
+    run = start(_wrong_start(tmp_path, 0.15), with_method(config(), method), goto=True)
     try:
         modes = [r.mode for r in cycles(run, 60)]
         assert "fault" not in modes and "arrived" in modes

@@ -109,6 +109,9 @@ def test_parse_every_request_kind() -> None:
     assert parse_request(b'{"cmd": "pose", "x": -6, "y": -5.0, "theta": 3.14}') == PoseRequest(
         cmd="pose", x=-6.0, y=-5.0, theta=3.14
     )
+    assert parse_request(b'{"cmd": "pose", "x": 1, "y": 2, "theta": 0, "sd_xy": 0.5, "sd_theta": 0.2}') == PoseRequest(
+        cmd="pose", x=1.0, y=2.0, theta=0.0, sd_xy=0.5, sd_theta=0.2
+    )
     assert parse_request('{"cmd": "goto", "x": 2.0, "y": 0}') == GotoRequest(cmd="goto", x=2.0, y=0.0)
     for cmd in ("stop", "manual", "resume"):
         assert parse_request(json.dumps({"cmd": cmd}).encode()).cmd == cmd
@@ -132,6 +135,11 @@ def test_parse_every_request_kind() -> None:
         (b'{"cmd": "pose", "x": 0, "y": 0, "theta": Infinity}', "field 'theta': input should be a finite"),
         (b'{"cmd": "goto", "x": 1e999, "y": 0}', "finite"),
         (b'{"cmd": "stop", "force": true}', "stop: field 'force': extra inputs are not permitted"),
+        (b'{"cmd": "pose", "x": 0, "y": 0, "theta": 0, "sd_xy": 0}', "field 'sd_xy': input should be greater than 0"),
+        (b'{"cmd": "pose", "x": 0, "y": 0, "theta": 0, "sd_xy": NaN}', "field 'sd_xy'"),
+        (b'{"cmd": "pose", "x": 0, "y": 0, "theta": 0, "sd_xy": 50}', "field 'sd_xy': input should be less than"),
+        (b'{"cmd": "pose", "x": 0, "y": 0, "theta": 0, "sd_theta": -1}', "field 'sd_theta'"),
+        (b'{"cmd": "pose", "x": 0, "y": 0, "theta": 0, "sd_theta": 7}', "field 'sd_theta'"),
     ],
 )
 def test_parse_errors_say_what_is_wrong(line: bytes, problem: str) -> None:

@@ -88,8 +88,12 @@ def test_status_json_prints_the_reply(daemon: tuple[str, Daemonish]) -> None:
 @pytest.mark.parametrize(
     ("argv", "expected"),
     [
-        (["pose", "-6", "-5", "3.14"], {"cmd": "pose", "x": -6.0, "y": -5.0, "theta": 3.14}),
-        (["pose", "1", "2", "90deg"], {"cmd": "pose", "x": 1.0, "y": 2.0, "theta": math.pi / 2}),
+        (["pose", "-6", "-5", "3.14"], {"cmd": "pose", "x": -6.0, "y": -5.0, "theta": 3.14, "sd_xy": None,
+                                        "sd_theta": None}),
+        (["pose", "1", "2", "90deg"], {"cmd": "pose", "x": 1.0, "y": 2.0, "theta": math.pi / 2, "sd_xy": None,
+                                       "sd_theta": None}),
+        (["pose", "1", "2", "0", "--sd-xy", "0.5", "--sd-theta", "10deg"],
+         {"cmd": "pose", "x": 1.0, "y": 2.0, "theta": 0.0, "sd_xy": 0.5, "sd_theta": math.radians(10)}),
         (["goto", "2", "-0.5"], {"cmd": "goto", "x": 2.0, "y": -0.5}),
         (["stop"], {"cmd": "stop"}),
         (["manual"], {"cmd": "manual"}),
@@ -106,6 +110,23 @@ def test_commands_send_the_right_request(
     assert handler.requests[-1].model_dump() == {
         k: pytest.approx(v) if isinstance(v, float) else v for k, v in expected.items()
     }
+
+
+@pytest.mark.parametrize("argv", [["pose", "1", "2", "0", "--sd-xy", "0"], ["pose", "1", "2", "0", "--sd-xy", "nan"],
+                                  ["pose", "1", "2", "0", "--sd-theta", "-0.1"], ["pose", "1", "2", "0", "--sd-theta", "4"]])
+def test_a_pose_uncertainty_that_is_not_positive_and_finite_is_a_usage_error(
+        argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exit_:
+        run([*argv, "--socket", "/nonexistent"])
+    assert exit_.value.code == 2 and "--sd-" in capsys.readouterr().err
+
+
+def test_status_shows_the_learnt_calibration() -> None:
+    text = ctl.format_status({"ok": True, "mode": "seek", "method": "pf", "calibration": {
+        "left": 1.031, "right": 0.978, "track": 1.004, "sd_left": 0.004, "sd_right": 0.005, "sd_track": 0.02,
+        "state": "learning"}})
+    assert "calib     left ×1.0310 ±0.0040  right ×0.9780 ±0.0050  track ×1.0040 ±0.0200  (learning)" in text
+    assert "method    pf" in text
 
 
 def test_a_refusal_is_reported_and_exits_1(daemon: tuple[str, Daemonish]) -> None:

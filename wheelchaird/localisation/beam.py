@@ -20,6 +20,8 @@ import numpy as np
 
 from wheelchaird.localisation.pf_settings import PfParams
 
+# Shortest range the model predicts (m): a transducer reads its ring-down distance closer in.
+MIN_RANGE_M = 0.03
 # An echo within this many sigmas of the map's range is one the map explains (the watch counts them).
 EXPLAINED_SIGMAS = 3.0
 
@@ -47,7 +49,8 @@ class BeamModel:
         has = np.isfinite(z)
         zr = np.where(has, z, 0.0)[None, :]
         predicted = expected < self.max_range_m[None, :]
-        zs = np.where(predicted, expected, self.max_range_m[None, :])
+        # a sensor inside a wall (a particle in the furniture) predicts 0: keep the short term finite
+        zs = np.maximum(np.where(predicted, expected, self.max_range_m[None, :]), MIN_RANGE_M)
         r_max = self.max_range_m[None, :]
         lam = p.lambda_short_per_m
         hit = p.z_hit * self._norm * np.exp(-0.5 * ((zr - zs) / p.sigma_m) ** 2)

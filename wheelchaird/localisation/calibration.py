@@ -1,7 +1,7 @@
 """The odometry calibration the particle filter learns (wheel and track scale factors), and its file in the state directory.
 
-`Calibration` is the cloud's weighted mean and SD of the three scale
-factors. `save_calibration` writes it as JSON atomically (a temporary file in
+The calibration (`base.Calibration`) is the cloud's weighted mean and SD of
+the three scale factors. `save_calibration` writes it as JSON atomically (a temporary file in
 the same directory, fsync'd, renamed over the old one), so a power cut
 leaves the old file or the new one, never half of one. `load_calibration`
 reads it back; a missing file is the first start (None), and an unreadable,
@@ -15,34 +15,19 @@ import json
 import math
 import os
 import tempfile
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from pathlib import Path
 
 import structlog
 from pydantic import BaseModel, ConfigDict, Field, FiniteFloat, ValidationError
 
+from wheelchaird.localisation.base import Calibration
+
 log = structlog.get_logger(__name__)
 
 FILE_NAME = "calibration.json"
-# The SD below which a scale factor counts as learnt (calibration state "converged").
+# The SD below which a scale factor counts as learnt (the particle filter's calibration state "converged").
 CONVERGED_SD = 0.005
-
-
-@dataclass(frozen=True)
-class Calibration:
-    """Multiplicative scale factors on the configured left / right wheel travel and track, with their SDs."""
-
-    left: float
-    right: float
-    track: float
-    sd_left: float
-    sd_right: float
-    sd_track: float
-    state: str = "prior"  # prior | loaded | learning | converged
-
-    def scales(self) -> dict[str, float]:
-        """The telemetry's `calib` field."""
-        return {"left": self.left, "right": self.right, "track": self.track}
 
 
 class _CalibrationFile(BaseModel):
@@ -76,14 +61,14 @@ def load_calibration(state_dir: Path | None) -> Calibration | None:
         first = str(exc).splitlines()[0]
         log.warning("calibration_corrupt", path=str(path), error=first, action="starting from the prior")
         return None
-    return Calibration(data.left, data.right, data.track, data.sd_left, data.sd_right, data.sd_track, "loaded")
+    return Calibration(data.left, data.right, data.track, data.sd_left, data.sd_right, data.sd_track)
 
 
 def save_calibration(state_dir: Path | None, calibration: Calibration) -> bool:
     """Write the calibration atomically into `state_dir`; False (logged) if it cannot be written."""
     if state_dir is None:
         return False
-    values = {k: v for k, v in asdict(calibration).items() if k != "state"}
+    values = asdict(calibration)
     if not all(math.isfinite(v) for v in values.values()):
         log.warning("calibration_not_saved", reason="non-finite")
         return False

@@ -35,8 +35,9 @@ import numpy as np
 import structlog
 
 from wheelchaird.chairconfig import ChairConfig
+from wheelchaird.localisation.base import Calibration, Estimator
 from wheelchaird.localisation.beam import BeamModel
-from wheelchaird.localisation.calibration import CONVERGED_SD, Calibration
+from wheelchaird.localisation.calibration import CONVERGED_SD
 from wheelchaird.localisation.motion import SL, SR, ST, TH, X, Y, sample_motion
 from wheelchaird.localisation.pf_settings import PfParams
 from wheelchaird.localisation.raytable import BeamGeometry, RayTable
@@ -53,6 +54,9 @@ UPDATE_MIN_M = 0.05
 UPDATE_MIN_RAD = 0.05
 # Log-weight of a particle whose axle is off the map or inside known furniture, per update.
 OFF_MAP_LOG = -10.0
+# Recovery starts when the short-term average likelihood falls below this share of the long-term one
+# (AMCL redraws at any shortfall; a cycle's evidence varies by tens of percent in a sound cloud).
+RECOVERY_RATIO = 0.8
 # Smallest SD a loaded calibration starts with (a file is never trusted more than this).
 MIN_LOADED_SD = 0.003
 # The 0.99 quantile of the standard normal (KLD-sampling's z).
@@ -74,7 +78,7 @@ def low_variance_indices(weights: np.ndarray, n: int, rng: np.random.Generator) 
     return np.minimum(np.searchsorted(cumulative, positions, side="right"), len(weights) - 1)
 
 
-class ParticleFilter:
+class ParticleFilter(Estimator):
     """The `pf` estimator: predict from the wheel step, update from the ranges; pose, cov, suspect, calibration."""
 
     method = "pf"
@@ -180,7 +184,8 @@ class ParticleFilter:
         sy = p[:, Y][:, None] + m[None, :, 0] * sn + m[None, :, 1] * c
         expected = self.table.expected(sx, sy, p[:, TH][:, None] + m[None, :, 2])
         lik = self.beam.evaluate(z, expected)
-        log_p = self.params.likelihood_power * lik.log_p
+        # never NaN: a particle the arithmetic cannot judge is an unlikely one, not a poisoned cloud
+        log_p = np.nan_to_num(self.params.likelihood_power * lik.log_p, nan=OFF_MAP_LOG, neginf=OFF_MAP_LOG)
         log_p = np.where(self.table.is_free(p[:, X], p[:, Y]), log_p, log_p + OFF_MAP_LOG)
         # The evidence of this sweep under the cloud (per sensor, geometric): for the recovery averages.
         top = float(log_p.max())
@@ -229,17 +234,21 @@ class ParticleFilter:
 
     @property
     def calibration(self) -> Calibration:
+        """The cloud's weighted mean and SD of the left, right and track scale factors."""
         w, s = self.weights, self.particles[:, SL:]
         mean = w @ s
         sd = np.sqrt(np.maximum(w @ (s - mean) ** 2, 0.0))
-        if bool(np.all(sd < CONVERGED_SD)):
-            state = "converged"
-        elif self.travel_m > 0.5:
-            state = "learning"
-        else:
-            state = "loaded" if self._prior is not None else "prior"
-        return Calibration(float(mean[0]), float(mean[1]), float(mean[2]), float(sd[0]), float(sd[1]), float(sd[2]),
-                           state)
+        return Calibration(float(mean[0]), float(mean[1]), float(mean[2]), float(sd[0]), float(sd[1]), float(sd[2]))
+
+    @property
+    def calibration_state(self) -> str:
+        """prior (the configured spread), loaded (the state file's), learning (driving since), converged."""
+        c = self.calibration
+        if max(c.sd_left, c.sd_right, c.sd_track) < CONVERGED_SD:
+            return "converged"
+        if self.travel_m > 0.5:
+            return "learning"
+        return "loaded" if self._prior is not None else "prior"
 
     @property
     def count(self) -> int:
@@ -264,9 +273,11 @@ class ParticleFilter:
         rng = self.rng
         # KLD-sampling on a shuffled systematic draw: the smallest prefix whose occupied bins it covers.
         drawn = self.particles[rng.permutation(low_variance_indices(self.weights, p.max_particles, rng))]
-        keys = np.stack([np.floor(drawn[:, X] / p.kld_bin_xy_m), np.floor(drawn[:, Y] / p.kld_bin_xy_m),
-                         np.floor(((drawn[:, TH] + np.pi) % (2 * np.pi)) / p.kld_bin_theta_rad)], axis=1)
-        _, first = np.unique(keys, axis=0, return_index=True)
+        # one integer per (x, y, theta) bin: 2^21 bins a coordinate is 200 km at 0.1 m
+        bx = np.floor(drawn[:, X] / p.kld_bin_xy_m).astype(np.int64) & 0x1FFFFF
+        by = np.floor(drawn[:, Y] / p.kld_bin_xy_m).astype(np.int64) & 0x1FFFFF
+        bt = np.floor(((drawn[:, TH] + np.pi) % (2 * np.pi)) / p.kld_bin_theta_rad).astype(np.int64)
+        _, first = np.unique((bt << 42) | (by << 21) | bx, return_index=True)
         first.sort()
         sizes = np.arange(1, p.max_particles + 1)
         bins_seen = np.searchsorted(first, sizes, side="left")
@@ -275,7 +286,7 @@ class ParticleFilter:
         fresh = self.particles[low_variance_indices(self.weights, n, rng)].copy()
         recover = 0
         if self._w_slow and self._w_fast is not None and p.max_recovery_share > 0.0:
-            share = min(p.max_recovery_share, max(0.0, 1.0 - self._w_fast / self._w_slow))
+            share = min(p.max_recovery_share, max(0.0, 1.0 - self._w_fast / (RECOVERY_RATIO * self._w_slow)))
             recover = int(share * n)
         if recover:
             mean = self.pose
