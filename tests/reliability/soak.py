@@ -289,8 +289,10 @@ def soak(hours: float, seed: int = 1, progress: Callable[[str], None] | None = N
                     else:  # overlapping with a hold still open: judged with it
                         f.problems.append("overlapped a hold")
                 # while a board is silent, unplugged or noisy, a cycle that lacks its data commands zero
+                # (lacks: its poll failed this cycle; a poll answered on a retry leaves the link
+                # "degraded" but the data is there)
                 if active is not None and active.kind in ("board_silent", "unplug") and active.at <= step.t <= active.end \
-                        and not step.health.get(active.spec["board"], "ok") == "ok" and step.cmd is not None and any(step.cmd):
+                        and daemon.monitor.failures[active.spec["board"]] > 0 and step.cmd is not None and any(step.cmd):
                     report.problems.append(f"t = {step.t:.1f}: commanded {step.cmd} with the {active.spec['board']} link {step.health}")
                 # every applied setpoint pair was sent
                 for a in step.applied:
