@@ -20,8 +20,9 @@ the server carries on; a line longer than `max_line_bytes` gets an error reply
 and the connection is dropped (the rest of it cannot be trusted to be framed).
 A client that sends nothing for `idle_timeout_s` (and is not subscribed to a
 stream) gets a last error line and is closed, so idle connections cannot lock
-the caregiver out; beyond `max_clients`, one more connection is taken from a
-`wheelchairctl` process (SO_PEERCRED names its pid, /proc its command).
+the caregiver out; beyond `max_clients`, one more connection is taken for one
+quick request (what `wheelchairctl` does): it must come within
+`RESERVED_IDLE_S` and the connection is closed after its reply.
 
 The `status` reply the daemon's handler gives (what `wheelchairctl status`
 shows; every key optional, unknown keys shown as they are):
@@ -81,7 +82,10 @@ MAX_COORDINATE_M = 1000.0
 # Largest |theta| a pose may give (rad): one turn either way.
 MAX_HEADING_RAD = 2.0 * math.pi
 # Longest the serving thread sleeps, so idle clients are closed on time (s).
-_IDLE_CHECK_S = 1.0
+_IDLE_CHECK_S = 0.25
+# A client in the slot kept for a quick request (wheelchairctl) must send it within this (s);
+# it is closed after its reply, so nobody can hold that slot.
+RESERVED_IDLE_S = 1.0
 
 
 class ControlSettings(BaseModel):
@@ -265,7 +269,7 @@ class _Client:
     closing: bool = False  # no more reading; close once outbuf is sent
     last_request_s: float = 0.0  # when it connected or last sent a request line (the server's clock)
     subscribed: bool = False  # a stream client being written to is never idle
-    reserved: bool = False  # took the slot kept for wheelchairctl
+    reserved: bool = False  # in the slot kept for one quick request (wheelchairctl): closed after it
 
 
 def _peer_credentials(sock: socket.socket) -> dict[str, int] | None:
@@ -276,19 +280,6 @@ def _peer_credentials(sock: socket.socket) -> dict[str, int] | None:
         return None
     pid, uid, gid = struct.unpack("3i", raw)
     return {"pid": pid, "uid": uid, "gid": gid}
-
-
-def is_wheelchairctl(peer: dict[str, int] | None) -> bool:
-    """Whether the peer process is `wheelchairctl` (its /proc command line names it)."""
-    if peer is None or peer.get("pid", 0) <= 0:
-        return False
-    try:
-        with open(f"/proc/{peer['pid']}/cmdline", "rb") as handle:
-            argv = handle.read(4096).split(b"\0")
-    except OSError:
-        return False
-    words = [os.path.basename(a) for a in argv[:2]] + argv[1:3]
-    return b"wheelchairctl" in words or b"wheelchaird.ctl" in words
 
 
 class ControlServer:
@@ -425,9 +416,10 @@ class ControlServer:
             client = _Client(conn, _peer_credentials(conn), last_request_s=self.clock.now())
             ordinary = sum(1 for c in self._clients.values() if not c.reserved)
             if ordinary >= self.settings.max_clients:
-                # the caregiver's wheelchairctl still gets in while others hold every slot
-                if not any(c.reserved for c in self._clients.values()) and is_wheelchairctl(client.peer):
-                    client.reserved = True
+                # the caregiver's wheelchairctl still gets in while others hold every slot: one more
+                # connection, for one request sent at once (SO_PEERCRED cannot say who is who: under
+                # ProtectProc=invisible the daemon does not see other users' processes)
+                client.reserved = not any(c.reserved for c in self._clients.values())
             if ordinary >= self.settings.max_clients and not client.reserved:
                 log.warning("control_client_rejected", reason="too many clients", peer=client.peer)
                 try:
@@ -441,9 +433,9 @@ class ControlServer:
 
     def _close_idle(self) -> None:
         """Close the clients that sent nothing for idle_timeout_s (a subscribed one is not idle)."""
-        limit = self.settings.idle_timeout_s
         now = self.clock.now()
         for client in list(self._clients.values()):
+            limit = RESERVED_IDLE_S if client.reserved else self.settings.idle_timeout_s
             if client.subscribed or client.closing or now - client.last_request_s <= limit:
                 continue
             log.info("control_client_rejected", reason="idle", idle_s=round(now - client.last_request_s, 1), peer=client.peer)
@@ -501,6 +493,11 @@ class ControlServer:
         client.closing = True
 
     def _answer(self, client: _Client, line: bytes) -> None:
+        if client.reserved:  # one request in the kept slot, then it is free again
+            client.closing = True
+            if _is_subscribe(line):
+                self._queue(client, error_reply("subscribe needs an ordinary slot: too many clients"))
+                return
         if _is_subscribe(line):
             self._subscribe(client)
             return

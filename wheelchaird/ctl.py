@@ -176,6 +176,8 @@ def _short(value: Any) -> str:
     if isinstance(value, float):
         return f"{value:.3f}".rstrip("0").rstrip(".") if math.isfinite(value) else str(value)
     if isinstance(value, (list, tuple)):
+        if value and all(isinstance(v, (list, tuple)) for v in value):  # echoes, a route: for a screen
+            return f"{len(value)} points"
         return "(" + ", ".join(_short(v) for v in value) + ")"
     if isinstance(value, dict):
         return ", ".join(f"{k}={_short(v)}" for k, v in value.items())
@@ -208,7 +210,7 @@ def format_status(reply: dict[str, Any]) -> str:
         k = reply.get("k")
         lines.append(f"t         {t:.1f} s" + (f"  (cycle {k})" if isinstance(k, int) else ""))
     pose = reply.get("pose")
-    if isinstance(pose, list) and len(pose) == 3:
+    if isinstance(pose, (list, tuple)) and len(pose) == 3:
         theta = pose[2]
         degrees = f"{math.degrees(theta):.1f}°" if isinstance(theta, (int, float)) else "?"
         lines.append(f"pose      x={_num(pose[0])} m  y={_num(pose[1])} m  θ={_num(theta)} rad ({degrees})")
@@ -221,7 +223,7 @@ def format_status(reply: dict[str, Any]) -> str:
         sd_theta = f"{math.degrees(sigmas[2]):.2f}°" if sigmas[2] is not None else "?"
         lines.append(f"σ         σx={_num(sigmas[0])} m  σy={_num(sigmas[1])} m  σθ={sd_theta}")
     goal = reply.get("goal")
-    if isinstance(goal, list) and len(goal) == 2:
+    if isinstance(goal, (list, tuple)) and len(goal) == 2:
         to_go = reply.get("distance_to_goal")
         tail = f"  ({_num(to_go, '.2f')} m to go)" if isinstance(to_go, (int, float)) else ""
         lines.append(f"goal      x={_num(goal[0])} m  y={_num(goal[1])} m{tail}")
@@ -272,7 +274,7 @@ def _main(argv: Sequence[str] | None, stdout: TextIO | None, stderr: TextIO | No
         print(format_status(reply), file=out)
     else:
         extra = {k: v for k, v in reply.items() if k != "ok"}
-        print("ok" + ("  " + json.dumps(extra) if extra else ""), file=out)
+        print("ok" + ("  " + _short(extra) if extra else ""), file=out)
     out.flush()  # here, where a closed pipe is caught, not at the interpreter's exit
     if not reply.get("ok"):
         print(f"wheelchairctl: {args.cmd} refused: {reply.get('error', 'no reason given')}", file=err)

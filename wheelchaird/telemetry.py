@@ -19,7 +19,7 @@ Writing:
   `FILE.1` to `FILE.2`, ...; `keep_previous` of them are kept), so the record
   of the run before a crash and restart survives the restart;
 - a file that would grow beyond `max_bytes` (50 MB by default; a cycle line is
-  about 700 B, some 60 MB a day at one cycle a second) is rotated the same way
+  about 1 kB, some 85 MB a day at one cycle a second) is rotated the same way
   mid-run: the new FILE starts with the run's `start` line again, with
   `"part": 2, 3, ...` added, so each file reads on its own; the `end` line is
   in the last part. Disk use is at most about (keep_previous + 1) x max_bytes;

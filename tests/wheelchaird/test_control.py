@@ -292,11 +292,13 @@ def test_the_number_of_clients_is_bounded(server: ControlServer, sock_path: str)
     clients = [Client(sock_path) for _ in range(4)]
     for c in clients:
         assert c.ask({"cmd": "status"})["ok"] is True  # type: ignore[index]
+    kept = Client(sock_path)  # the one slot kept beyond max_clients for a quick request
     extra = Client(sock_path)
     reply = extra.reply()
     assert reply is not None and reply["ok"] is False and "too many clients" in reply["error"]
     assert extra.reply() is None
     extra.close()
+    kept.close()
     clients.pop().close()
     # a place is free again (the server notices the close before the next accept)
     # under load the server thread may take a while; a refused try may also see the
@@ -451,6 +453,7 @@ def test_idle_clients_do_not_lock_the_caregiver_out(sock_path: str, handler: Rec
         squatters = [Client(sock_path), Client(sock_path)]
         for s in squatters:
             assert s.ask({"cmd": "status"})["ok"] is True  # type: ignore[index]
+        squatters.append(Client(sock_path))  # the slot kept for a quick request, held too
         locked_out = Client(sock_path).reply()
         assert locked_out is not None and "too many clients" in locked_out["error"]
         clock.t = 6.0
@@ -470,16 +473,23 @@ def test_one_slot_is_kept_for_wheelchairctl(sock_path: str, handler: Recorder, t
         squatters = [Client(sock_path), Client(sock_path)]
         for s in squatters:
             assert s.ask({"cmd": "status"})["ok"] is True  # type: ignore[index]
-        other = Client(sock_path).reply()
-        assert other is not None and "too many clients" in other["error"]
+        squatter = Client(sock_path)  # takes the kept slot and sends nothing: closed within a second or so
+        assert squatter.reply() == {"ok": False, "error": "idle for more than 1 s; closing the connection"}
+        assert squatter.reply() is None
         ctl = Path(sys.executable).with_name("wheelchairctl")
         done = subprocess.run(
             [str(ctl), "--socket", sock_path, "--json", "status"], capture_output=True, text=True, timeout=60
         )
         assert done.returncode == 0, done.stderr
         assert json.loads(done.stdout)["ok"] is True
-        for s in squatters:
-            s.close()
+        quick = Client(sock_path)  # one request in the kept slot, then it is closed
+        assert quick.ask({"cmd": "status"})["ok"] is True  # type: ignore[index]
+        assert quick.reply() is None
+        crowd = Client(sock_path), Client(sock_path)  # the kept slot is one: the next is refused
+        refused = crowd[1].reply()
+        assert refused is not None and "too many clients" in refused["error"]
+        for c in (*squatters, *crowd, squatter, quick):
+            c.close()
 
 
 @pytest.mark.parametrize(

@@ -301,7 +301,7 @@ def test_end_may_carry_more_fields_but_not_another_type(tmp_path: Path) -> None:
 
 
 def test_a_file_rotates_by_size_mid_run_and_each_part_reads_on_its_own(tmp_path: Path) -> None:
-    """Issue 12 item 10: a chair on all day wrote 60 MB a day into one file, rotated only at start."""
+    """Issue 12 item 10: a chair on all day wrote tens of MB a day into one file, rotated only at start."""
     path = tmp_path / "telemetry.jsonl"
     with TelemetryWriter(path, keep_previous=2, max_bytes=4000) as writer:
         writer.start(HEADER)
