@@ -6,8 +6,8 @@
 Exit codes: 0 a clean stop (SIGTERM/SIGINT) or, emulated, arrival; 1 a
 failed run (start checks: a board that does not answer or is not the one
 expected; emulated: timeout, collision, fault); 2 bad input (a config, chair,
-map, rule base or scenario file, or a port that does not exist; nothing was
-opened).
+map, rule base or scenario file, a port that does not exist, an emulated
+run's telemetry path that cannot be written; nothing was opened).
 """
 
 from __future__ import annotations
@@ -200,7 +200,7 @@ def _emulate(config: DaemonConfig, args: argparse.Namespace) -> int:
     except OSError as exc:
         run.emulator.close()
         print(f"wheelchaird: cannot write telemetry {args.telemetry or config.telemetry.path}: {exc}", file=sys.stderr)
-        return EXIT_FAILED
+        return EXIT_CONFIG
     run.telemetry = run.daemon.telemetry = telemetry
     if sys.stdout.isatty():  # log lines (stderr, the same terminal) wipe the live status line first
         from wheelchaird.logs import BeforeEachWrite, configure_logging

@@ -17,6 +17,7 @@ from tests.system.harness import MAPS, ROOT
 from wheelchaird import cli
 from wheelchaird.config import DEFAULT_CONFIG
 
+GOOD_SCENARIO = ROOT / "config" / "scenarios" / "bench-straight.toml"
 GOOD = {
     "name": '"bad"',
     "map": f'"{MAPS / "open-room.toml"}"',
@@ -117,3 +118,22 @@ def test_wheelchaird_help_shows_the_fuzzy_command(capsys: pytest.CaptureFixture[
         cli.main(["--help"])
     out = capsys.readouterr().out
     assert out.startswith("usage: wheelchaird") and "fuzzy" in out.split("\n\n")[0], out
+
+
+def test_wheelchair_eval_run_with_a_bad_config_is_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from wheelchaird.evaluate import cli as eval_cli
+
+    bad = tmp_path / "wheelchaird.toml"
+    bad.write_text("[cycle]\nperiod_s = -1\n")
+    code = eval_cli.main(["run", str(GOOD_SCENARIO), "--config", str(bad), "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 2 and str(bad) in err and "Traceback" not in err, err
+    assert not (tmp_path / "out").exists()  # nothing was run
+
+
+def test_an_unwritable_emulated_telemetry_path_is_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    (tmp_path / "file").write_text("")
+    target = tmp_path / "file" / "run.jsonl"  # under a regular file: no directory can be made
+    code = cli.main(["--emulate", "--fast", "--telemetry", str(target)])
+    err = capsys.readouterr().err
+    assert code == 2 and f"cannot write telemetry {target}" in err and "Traceback" not in err, err

@@ -159,3 +159,36 @@ def test_sigterm_while_the_port_is_gone_exits_0_without_a_traceback(tmp_path: Pa
             if proc is not None and proc.poll() is None:
                 proc.kill()
                 proc.wait(10)
+
+
+def test_sigterm_with_one_board_gone_leaves_mode_stop_on_the_one_that_hears(tmp_path: Path) -> None:
+    """The PIC's adapter is pulled while driving (its pty vanishes): the CB405 still hears the daemon."""
+    links = (tmp_path / "cb405", tmp_path / "pic")
+    sock = tmp_path / "ctl.sock"
+    unplug = '[[events]]\nkind = "unplug"\nat = 8.0\nboard = "pic"\n'
+    serve = _serve(links, bench_scenario(tmp_path, unplug, time_limit=3600.0))
+    daemon = None
+    try:
+        _until("the ptys", lambda: all(p.is_symlink() for p in links))
+        daemon = subprocess.Popen(
+            [sys.executable, "-m", "wheelchaird.cli", "--config", str(_config(tmp_path, links, sock))],
+            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        )
+        _until("the daemon's boards", lambda: _board_health(sock, "cb405") == "ok" and _board_health(sock, "pic") == "ok")
+        assert send_request(str(sock), {"cmd": "pose", "x": 0.0, "y": 0.0, "theta": 0.0})["ok"]
+        assert send_request(str(sock), {"cmd": "goto", "x": 5.0, "y": 0.0})["ok"]
+        fault = _until("the fault", lambda: (s := _status(sock)) and s.get("mode") == "fault" and s)
+        assert "pic" in str(fault["reason"]), fault
+        _until("the pic lost", lambda: _board_health(sock, "pic") == "lost")
+        assert _board_health(sock, "cb405") == "ok"
+        daemon.send_signal(signal.SIGTERM)
+        _, err = daemon.communicate(timeout=30)
+        assert daemon.returncode == 0 and "Traceback" not in err, err[-3000:]
+        with BoardLink(str(links[0]), parity="N", clock=MonotonicClock(), timeout_s=0.5, name="cb405") as link:
+            holding = Cb405Client(link).read_holding()
+        assert holding["MODE"] == Mode.STOP and (holding["CMD_LEFT"], holding["CMD_RIGHT"]) == (0, 0)
+    finally:
+        for proc in (daemon, serve):
+            if proc is not None and proc.poll() is None:
+                proc.kill()
+                proc.wait(10)

@@ -58,6 +58,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from wheelchaird.evaluate.report import build_report, format_table, write_report  # noqa: PLC0415
     from wheelchaird.evaluate.runner import check_method, plan_jobs, run_jobs, source_version  # noqa: PLC0415
 
+    from wheelchaird.config import load_config  # noqa: PLC0415
+
+    load_config(args.config) if args.config is not None else load_config()  # a bad one is bad input: exit 2
     check_method(args.config, args.method)
     jobs = plan_jobs(
         args.scenarios,
