@@ -92,9 +92,13 @@ def test_the_documented_status_reply_has_the_daemons_keys(tmp_path: Path) -> Non
 
 
 def test_after_a_restart_goto_waits_for_a_pose_as_documented(tmp_path: Path) -> None:
-    run = start(_bedroom(tmp_path), goto=False)
+    from tests.system.harness import config
+    from wheelchaird.emulate import EmulatedRun
+
+    run = EmulatedRun(config(), _bedroom(tmp_path), fast=True)
     try:
-        run.daemon.pose_known = False  # what a restart without [start] pose leaves (begin() told it)
+        run.daemon.start()  # what a (re)started daemon does, without [start] pose; nobody told it a pose
+        cycles(run, 2)
         reply = run.daemon.submit("goto", x=2.0, y=0.0)
     finally:
         run.finish()
