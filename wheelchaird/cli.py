@@ -1,6 +1,7 @@
 """The `wheelchaird` command: the daemon on the chair, `--emulate` on a bench, `fuzzy ...` to inspect the rules.
 
-    wheelchaird [--config FILE] [--emulate] [--fast] [--scenario FILE] [--telemetry FILE]
+    wheelchaird [--config FILE] [--socket PATH] [--emulate] [--fast] [--scenario FILE] [--telemetry FILE]
+    wheelchaird --emulate --view [HOST:PORT]   the emulated chair with its screen (wheelchair-view), until Ctrl-C
     wheelchaird fuzzy ...            (the navigation core's rule-base tools)
 
 Exit codes: 0 a clean stop (SIGTERM/SIGINT) or, emulated, arrival; 1 a
@@ -51,6 +52,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--fast", action="store_true", help="with --emulate: lock-step, as fast as the machine allows")
     p.add_argument("--scenario", type=Path, metavar="FILE", help="with --emulate: the scenario to drive (default bench-straight)")
     p.add_argument("--telemetry", type=Path, metavar="FILE", help="write JSON Lines telemetry here (overrides [telemetry] path)")
+    p.add_argument("--socket", metavar="PATH", help="the control socket (overrides [control] socket)")
+    p.add_argument("--view", nargs="?", const="127.0.0.1:8405", metavar="HOST:PORT",
+                   help="with --emulate: start wheelchair-view beside the daemon (default 127.0.0.1:8405) and "
+                        "keep driving, goal after goal, until Ctrl-C")
     p.add_argument("--log-level", default="info", choices=("debug", "info", "warning", "error"), metavar="LEVEL",
                    help="debug, info (default), warning or error")
     return p
@@ -63,8 +68,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         return int(fuzzy_cli.main(args_list[1:]) or 0)
     args = _parser().parse_args(args_list)
-    if (args.fast or args.scenario) and not args.emulate:
-        print("wheelchaird: --fast and --scenario need --emulate", file=sys.stderr)
+    if (args.fast or args.scenario or args.view) and not args.emulate:
+        print("wheelchaird: --fast, --scenario and --view need --emulate", file=sys.stderr)
+        return EXIT_CONFIG
+    if args.view and args.fast:
+        print("wheelchaird: --view runs in real time: leave out --fast", file=sys.stderr)
         return EXIT_CONFIG
     # The config first: a bad one stops here, before any port, socket or file is opened.
     try:
@@ -76,6 +84,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_CONFIG
     from wheelchaird.logs import configure_logging
 
+    if args.socket:
+        config = config.model_copy(update={"control": config.control.model_copy(update={"socket": args.socket})})
     configure_logging(args.log_level)
     log.info("daemon_starting", config=str(args.config))
     try:
@@ -194,7 +204,14 @@ def _emulate(config: DaemonConfig, args: argparse.Namespace) -> int:
     """The bench: the emulator in-process, a scenario driven to its end; exit 0 on arrival."""
     from wheelchaird.emulate import EmulatedRun
 
-    run = EmulatedRun(config, args.scenario, fast=args.fast, status_out=sys.stdout)  # a bad scenario stops here
+    view = None
+    if args.view:
+        from wheelchaird.view.beside import socket_for_bench, start_view
+
+        socket = socket_for_bench(config.control.socket, args.socket)
+        config = config.model_copy(update={"control": config.control.model_copy(update={"socket": socket})})
+    # a bad scenario stops here; with a screen the terminal gets its URL, not a live status line
+    run = EmulatedRun(config, args.scenario, fast=args.fast, status_out=None if args.view else sys.stdout)
     try:
         telemetry = _telemetry(config, args.telemetry)
     except OSError as exc:
@@ -202,17 +219,28 @@ def _emulate(config: DaemonConfig, args: argparse.Namespace) -> int:
         print(f"wheelchaird: cannot write telemetry {args.telemetry or config.telemetry.path}: {exc}", file=sys.stderr)
         return EXIT_CONFIG
     run.telemetry = run.daemon.telemetry = telemetry
-    if sys.stdout.isatty():  # log lines (stderr, the same terminal) wipe the live status line first
+    if sys.stdout.isatty() and not args.view:  # log lines (stderr, the same terminal) wipe the live status line first
         from wheelchaird.logs import BeforeEachWrite, configure_logging
 
         configure_logging(args.log_level, BeforeEachWrite(sys.stderr, run.clear_status))
-    server = _control(config, run.daemon, required=False)
+    try:
+        server = _control(config, run.daemon, required=bool(args.view))
+    except OSError as exc:
+        print(f"wheelchaird: control socket: {exc}", file=sys.stderr)
+        run.emulator.close()
+        return EXIT_FAILED
     _install_signals(run.daemon)
     try:
         run.begin()
-        outcome = run.run()
+        if args.view:
+            view = start_view(config.control.socket, args.view)
+        outcome = run.run(stay=bool(args.view))
     finally:
         run.finish()
+        if view is not None:
+            from wheelchaird.view.beside import stop_view
+
+            stop_view(view)
         if server is not None:
             server.close()
         if telemetry is not None:

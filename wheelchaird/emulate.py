@@ -165,9 +165,10 @@ class EmulatedRun:
                 self.outcome = Outcome("timeout", record.t, f"time limit {self.time_limit_s:g} s", record)
         return self.outcome is not None
 
-    def run(self) -> Outcome:
-        """Cycle to the end of the scenario (or a shutdown request: stopped)."""
-        record = self.daemon.run(until=self._ended)
+    def run(self, stay: bool = False) -> Outcome:
+        """Cycle to the end of the scenario (or a shutdown request: stopped); with `stay`, until the
+        shutdown request only (a bench with a screen: goal after goal, whatever happens)."""
+        record = self.daemon.run(until=None if stay else self._ended)
         if self.outcome is None:
             t = record.t if record is not None else self.emulator.now()
             self.outcome = Outcome("stopped", t, "shutdown requested", record)

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+
 from wheelchaird.view.access import matches, write_token
 from wheelchaird.view.cli import main
 from wheelchaird.view.settings import ViewSettings, is_loopback, parse_listen
@@ -53,3 +54,64 @@ def test_the_token_file_is_0640_and_new_each_start(tmp_path: Path) -> None:
     assert second != first and path.read_text().strip() == second
     assert matches(second, second) and not matches(first, second) and not matches(None, second)
     assert [p.name for p in path.parent.iterdir()] == ["token"]  # no temporary left behind
+
+
+def test_wheelchaird_view_needs_emulate_and_real_time(capsys: pytest.CaptureFixture[str]) -> None:
+    from wheelchaird.cli import main as daemon_main
+
+    assert daemon_main(["--view"]) == 2
+    assert "need --emulate" in capsys.readouterr().err
+    assert daemon_main(["--emulate", "--view", "--fast"]) == 2
+    assert "real time" in capsys.readouterr().err
+
+
+def test_the_command_prints_its_url_and_serves_the_daemon(live_daemon: object, tmp_path: Path) -> None:
+    """`wheelchair-view` as a process: the URL with the token, the token file, a goto that reaches the daemon."""
+    import json
+    import re
+    import signal
+    import socket
+    import subprocess
+    import sys
+    import urllib.error
+    import urllib.request
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    token_file = tmp_path / "view" / "token"
+    daemon = live_daemon.run.daemon  # type: ignore[attr-defined]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "wheelchaird.view.cli", "--socket", live_daemon.socket,  # type: ignore[attr-defined]
+         "--listen", f"127.0.0.1:{port}", "--token-file", str(token_file), "--log-level", "warning"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    try:
+        assert proc.stdout is not None
+        line = proc.stdout.readline()
+        match = re.search(r"is at http://127\.0\.0\.1:(\d+)/\?token=(\S+)", line)
+        assert match and int(match.group(1)) == port, line
+        token = match.group(2)
+        assert token_file.read_text().strip() == token
+        assert stat.S_IMODE(os.stat(token_file).st_mode) == 0o640
+        base = f"http://127.0.0.1:{port}"
+        with urllib.request.urlopen(base + "/", timeout=10) as page:
+            assert b'id="stop"' in page.read()
+        request = urllib.request.Request(base + "/api/goto", data=json.dumps({"x": 2.0, "y": -1.0}).encode(),
+                                         headers={"X-Wheelchair-Token": token, "Content-Type": "application/json"})
+        for _ in range(50):  # the view's first connection to the daemon
+            try:
+                with urllib.request.urlopen(request, timeout=10) as reply:
+                    assert json.loads(reply.read())["goal"] == [2.0, -1.0]
+                break
+            except urllib.error.HTTPError as err:
+                assert err.code == 503, err.read()
+                import time
+
+                time.sleep(0.1)
+        assert daemon.modes.goal == (2.0, -1.0)
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=20)
+    assert proc.returncode == 0, err
+    assert "Traceback" not in err

@@ -23,7 +23,7 @@
     canvas.width = Math.round(w * dpr); canvas.height = Math.round(h * dpr);
     ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
     const b = state.map ? state.map.bounds : [-5, -5, 5, 5];
-    const margin = 0.5;
+    const margin = 0.7;
     const bw = b[2] - b[0] + 2 * margin, bh = b[3] - b[1] + 2 * margin;
     const scale = Math.max(1, Math.min(w / bw, h / bh));
     view = { scale, ox: (w - bw * scale) / 2 - (b[0] - margin) * scale, oy: (h + bh * scale) / 2 + (b[1] - margin) * scale };
@@ -48,8 +48,8 @@
     const [sx, sy] = toScreen(pose[0], pose[1]);
     ctx.beginPath();
     ctx.ellipse(sx, sy, Math.max(r1 * view.scale, 1), Math.max(r2 * view.scale, 1), -angle, 0, 2 * Math.PI);
-    ctx.fillStyle = "rgba(11,79,138,0.15)"; ctx.fill();
-    ctx.strokeStyle = "rgba(11,79,138,0.8)"; ctx.lineWidth = 2; ctx.stroke();
+    ctx.fillStyle = "rgba(11,79,138,0.18)"; ctx.fill();
+    ctx.strokeStyle = "#0b4f8a"; ctx.lineWidth = 2; ctx.stroke();
   }
   function footprint(pose, colour) {
     const fp = state.map.footprint;
@@ -95,16 +95,16 @@
       }
       if (st.goal) goalMark(st.goal, "#0a5d1e");
       if (st.pose && st.pose.every(Number.isFinite)) {
-        if (st.cov) ellipse(st.pose, st.cov);
         const sure = st.localisation === "sure";
         footprint(st.pose, st.localisation === "suspect" ? "#e8a0a0" : sure ? "#7fb2e0" : "#c0cfe0");
+        if (st.cov) ellipse(st.pose, st.cov); // on top: where the chair may be (2 sigma)
         state.chairScreen = toScreen(st.pose[0], st.pose[1]);
       } else {
         state.chairScreen = null;
       }
       for (const e of st.echoes || []) {
         const [sx, sy] = toScreen(e[0], e[1]);
-        ctx.beginPath(); ctx.arc(sx, sy, 5, 0, 2 * Math.PI); ctx.fillStyle = "#d35400"; ctx.fill();
+        ctx.beginPath(); ctx.arc(sx, sy, 6, 0, 2 * Math.PI); ctx.fillStyle = "#d35400"; ctx.fill();
       }
     }
     if (state.pending && state.pending.kind === "goto") goalMark(state.pending.at, "#0b4f8a");
