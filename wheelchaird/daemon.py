@@ -910,7 +910,7 @@ class Daemon:
             snap["battery_low"] = bool(cb.status & Cb405Status.BATTERY_LOW)
         # the estimator's calibration with its SDs and state (set above), else the record's scale factors
         snap.setdefault("calibration", record.calib if record is not None else None)
-        snap["cmd"] = record.cmd if record is not None else None  # the wheel speeds sent this cycle
+        snap["cmd"] = list(self.last_cmd)  # the wheel speeds last written to the CB405 (a stop writes zero at once)
 
     def status(self) -> dict[str, Any]:
         with self._lock:

@@ -64,16 +64,20 @@ class Stream:
         with self.lock:
             return self.frames[-1]
 
-    def after(self, k: int, timeout_s: float = 10.0) -> dict[str, Any]:
-        """The first frame of a cycle after cycle k."""
+    def first(self, holds: Any, timeout_s: float = 10.0) -> dict[str, Any]:
+        """The first frame (in arrival order) for which holds(frame)."""
         deadline = time.monotonic() + timeout_s  # the test's own stopwatch, not the daemon's clock
         while time.monotonic() < deadline:
             with self.lock:
-                later = [f for f in self.frames if f.get("k") is not None and f["k"] > k]
-            if later:
-                return later[0]
+                found = [f for f in self.frames if holds(f)]
+            if found:
+                return found[0]
             time.sleep(0.05)
-        raise AssertionError(f"no cycle after k = {k} within {timeout_s} s")
+        raise AssertionError(f"no such frame within {timeout_s} s")
+
+    def after(self, k: int, timeout_s: float = 10.0) -> dict[str, Any]:
+        """The first frame of a cycle after cycle k."""
+        return self.first(lambda f: f.get("k") is not None and f["k"] > k, timeout_s)
 
 
 @pytest.fixture
@@ -182,8 +186,11 @@ def test_the_page_in_chromium_shows_the_chair_moving_takes_a_tapped_goal_and_sto
             before = stream.latest()
             assert before["mode"] in ("seek", "avoid") and before["cmd"] != [0.0, 0.0], before
             await browser.tap_element("stop")
-            after = stream.after(before["k"])
+            stopped = stream.first(lambda f: f["mode"] == "stopped")
+            assert stopped["cmd"] == [0.0, 0.0], stopped  # the stop wrote zero at once
+            after = stream.after(stopped["k"])  # and the next cycle commands zero too
             assert after["mode"] == "stopped" and after["cmd"] == [0.0, 0.0], after
+            assert after["k"] <= before["k"] + 2, (before["k"], after["k"])
             await browser.wait_for("document.getElementById('mode').textContent.startsWith('Stopped')")
             assert not await browser.eval("document.getElementById('resume').hidden")
             await browser.screenshot(shots / "view-stopped.png")
