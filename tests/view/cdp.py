@@ -170,6 +170,19 @@ class Browser:
                 params.update(button="left", clickCount=1, buttons=1 if kind == "mousePressed" else 0)
             await self.page("Input.dispatchMouseEvent", params)
 
+    async def drag(self, start: tuple[float, float], end: tuple[float, float], steps: int = 8) -> None:
+        """Press at `start`, move to `end` with the button held, release there."""
+        await self.page("Input.dispatchMouseEvent", {"type": "mouseMoved", "x": start[0], "y": start[1]})
+        await self.page("Input.dispatchMouseEvent", {"type": "mousePressed", "x": start[0], "y": start[1],
+                                                     "button": "left", "buttons": 1, "clickCount": 1})
+        for i in range(1, steps + 1):
+            x = start[0] + (end[0] - start[0]) * i / steps
+            y = start[1] + (end[1] - start[1]) * i / steps
+            await self.page("Input.dispatchMouseEvent", {"type": "mouseMoved", "x": x, "y": y, "button": "left",
+                                                         "buttons": 1})
+        await self.page("Input.dispatchMouseEvent", {"type": "mouseReleased", "x": end[0], "y": end[1],
+                                                     "button": "left", "buttons": 0, "clickCount": 1})
+
     async def tap_element(self, element_id: str) -> None:
         box = await self.eval(
             f"(() => {{ const r = document.getElementById({json.dumps(element_id)}).getBoundingClientRect();"

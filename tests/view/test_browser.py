@@ -194,6 +194,22 @@ def test_the_page_in_chromium_shows_the_chair_moving_takes_a_tapped_goal_and_sto
             await browser.wait_for("document.getElementById('mode').textContent.startsWith('Stopped')")
             assert not await browser.eval("document.getElementById('resume').hidden")
             await browser.screenshot(shots / "view-stopped.png")
+            # Set position: press where the chair stands, drag the way it faces, confirm
+            await browser.tap_element("setpose")
+
+            async def page_xy(x: float, y: float) -> list[float]:
+                return await browser.eval(
+                    "(() => { const r = document.getElementById('map').getBoundingClientRect();"
+                    f" const p = wheelchairView.toScreen({x}, {y}); return [r.left + p[0], r.top + p[1]]; }})()")
+
+            await browser.drag(tuple(await page_xy(0.5, -1.0)), tuple(await page_xy(0.5, 0.0)))  # facing +y
+            question = await browser.wait_for(
+                "!document.getElementById('confirm').hidden && document.getElementById('confirm-text').textContent")
+            assert question.startswith("Set the chair at (0.5") and "facing 90" in question, question
+            await browser.tap_element("confirm-yes")
+            posed = stream.first(lambda f: f["pose"] is not None and math.dist(f["pose"][:2], [0.5, -1.0]) < 0.05
+                                 and abs(f["pose"][2] - math.pi / 2) < 0.05)
+            assert posed["mode"] == "stopped"  # a new pose does not start the chair
             assert not [c for c in browser.console if c.startswith("exception")], browser.console
 
     asyncio.run(drive())
