@@ -83,7 +83,7 @@ def test_the_documented_status_reply_has_the_daemons_keys(tmp_path: Path) -> Non
         real = json.loads(json.dumps(run.daemon.status()))
     finally:
         run.finish()
-    view_fields = {"words", "echoes", "route", "battery_v", "battery_low", "calibration"}
+    view_fields = {"words", "echoes", "route", "battery_v", "battery_low", "calibration", "cmd"}
     assert set(sample) <= set(real), set(sample) - set(real)
     assert set(real) - view_fields <= set(sample), set(real) - view_fields - set(sample)
     assert view_fields & set(real) and all(f"`{f}`" in DEPLOY for f in view_fields)
