@@ -127,7 +127,8 @@ def test_an_unhardened_unit_scores_worse(tmp_path: Path) -> None:
 
 
 @pytest.mark.skipif(shutil.which("systemd-sysusers") is None, reason="systemd-sysusers is not installed")
-def test_sysusers_creates_the_daemon_user(tmp_path: Path) -> None:
+def sysusers(tmp_path: Path) -> tuple[dict[str, list[str]], dict[str, list[str]]]:
+    """systemd-sysusers run on the shipped file into an empty root: (passwd, group) rows by name."""
     etc = tmp_path / "etc"
     etc.mkdir()
     (etc / "passwd").write_text("root:x:0:0:root:/root:/bin/sh\n")
@@ -136,10 +137,16 @@ def test_sysusers_creates_the_daemon_user(tmp_path: Path) -> None:
         ["systemd-sysusers", f"--root={tmp_path}", str(SYSUSERS)], capture_output=True, text=True, timeout=60
     )
     assert proc.returncode == 0, proc.stderr
-    users = {line.split(":")[0]: line.split(":") for line in (etc / "passwd").read_text().splitlines()}
+    rows = [{line.split(":")[0]: line.split(":") for line in (etc / name).read_text().splitlines()}
+            for name in ("passwd", "group")]
+    return rows[0], rows[1]
+
+
+def test_sysusers_creates_the_daemon_user(tmp_path: Path) -> None:
+    users, groups = sysusers(tmp_path)
     assert "wheelchair" in users
     assert int(users["wheelchair"][2]) != 0 and users["wheelchair"][6] == "/usr/sbin/nologin"
-    assert "wheelchair" in {line.split(":")[0] for line in (etc / "group").read_text().splitlines()}
+    assert "wheelchair" in groups
 
 
 MDWE_PROBE = """

@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import shutil
-import subprocess
 from pathlib import Path
 
 import pytest
 
-from tests.systemd.test_unit import GOOD_BANDS, SYSUSERS, _directives, _exposure, _values, _verify, needs_analyze
+from tests.systemd.test_unit import GOOD_BANDS, _directives, _exposure, _values, _verify, needs_analyze, sysusers
 
 ROOT = Path(__file__).resolve().parents[2]
 VIEW_UNIT = ROOT / "systemd" / "wheelchair-view.service"
@@ -65,15 +64,6 @@ def test_view_exposure_is_ok_or_better_and_losing_the_network_lines_costs(tmp_pa
 
 @pytest.mark.skipif(shutil.which("systemd-sysusers") is None, reason="systemd-sysusers is not installed")
 def test_sysusers_puts_the_view_user_in_the_daemon_group(tmp_path: Path) -> None:
-    etc = tmp_path / "etc"
-    etc.mkdir()
-    (etc / "passwd").write_text("root:x:0:0:root:/root:/bin/sh\n")
-    (etc / "group").write_text("root:x:0:\ndialout:x:20:\n")
-    proc = subprocess.run(
-        ["systemd-sysusers", f"--root={tmp_path}", str(SYSUSERS)], capture_output=True, text=True, timeout=60
-    )
-    assert proc.returncode == 0, proc.stderr
-    users = {line.split(":")[0]: line.split(":") for line in (etc / "passwd").read_text().splitlines()}
-    groups = {line.split(":")[0]: line.split(":") for line in (etc / "group").read_text().splitlines()}
+    users, groups = sysusers(tmp_path)
     assert users["wheelchair-view"][3] == groups["wheelchair"][2]  # primary group: wheelchair
     assert int(users["wheelchair-view"][2]) not in (0, int(users["wheelchair"][2]))

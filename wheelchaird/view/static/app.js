@@ -136,8 +136,11 @@
         ? `at (${st.pose[0].toFixed(2)}, ${st.pose[1].toFixed(2)}) m, heading ${(st.pose[2] * 180 / Math.PI).toFixed(0)}°`
         : "position unknown";
       const words = { sure: "sure", unsure: "unsure", suspect: "LOST: set the position" };
-      let sure = "localisation: " + (words[st.localisation] || "–");
-      if (st.calibration) sure += " · calibrated";
+      let sure = "localisation" + (st.method ? ` (${st.method})` : "") + ": " + (words[st.localisation] || "–");
+      const c = st.calibration;
+      if (c && [c.left, c.right, c.track].every(Number.isFinite)) {
+        sure += ` · wheels ×${c.left.toFixed(3)}/${c.right.toFixed(3)}, track ×${c.track.toFixed(3)}` + (c.state ? ` (${c.state})` : "");
+      }
       $("sure").textContent = sure;
       $("battery").textContent = st.battery_v ? `battery ${st.battery_v.toFixed(1)} V` + (st.battery_low ? " LOW" : "") : "battery: –";
       const boards = st.boards || {};
