@@ -386,8 +386,11 @@ class Daemon:
             log.exception("control_handler_error", cmd=item.cmd)
             reply = _refuse(f"{type(exc).__name__}: {exc}")
         item.reply = reply
-        item.done.set()
-        self._publish(self.last_record)
+        try:
+            # the status a client asks for right after this reply must already show its effect
+            self._publish(self.last_record)
+        finally:
+            item.done.set()
 
     def _dispatch(self, cmd: str, args: dict[str, Any]) -> dict[str, Any]:
         if cmd == "pose":
