@@ -19,7 +19,7 @@ from wheelchaird.localisation.base import Calibration
 from wheelchaird.localisation.beam import BeamModel
 from wheelchaird.localisation.calibration import FILE_NAME, load_calibration, save_calibration
 from wheelchaird.localisation.motion import SL, SR, ST, TH, X, Y, sample_motion
-from wheelchaird.localisation.pf import ParticleFilter, kld_count, low_variance_indices
+from wheelchaird.localisation.pf import MIN_EXPLAINED, ParticleFilter, kld_count, low_variance_indices
 from wheelchaird.localisation.pf_settings import PfParams
 from wheelchaird.localisation.raytable import BeamGeometry, RayTable, edge_points
 from wheelchaird.mapfile import MapModel, load_map
@@ -242,7 +242,7 @@ def test_a_cloud_told_a_start_one_and_a_half_metres_off_turns_suspect(room_table
         _drive(pf, truth, 1, (0.1, 0.1), rng, surfaces)
         seen.append(pf.suspect)
     assert seen[-1] and pf.confidence() == "suspect"
-    assert pf.explained_share is not None and pf.explained_share < 0.4
+    assert pf.explained_share is not None and pf.explained_share < MIN_EXPLAINED
     pf.reset(tuple(truth))  # a person says where it stands: the watch starts again
     assert not pf.suspect
     _drive(pf, truth, 10, (0.1, 0.1), rng, surfaces)

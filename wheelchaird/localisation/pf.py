@@ -48,7 +48,7 @@ log = structlog.get_logger(__name__)
 # The watch: updates looked back over, echoes needed, and the explained share below which it is suspect.
 WINDOW = 8
 MIN_ECHOES = 8
-MIN_EXPLAINED = 0.4
+MIN_EXPLAINED = 0.25
 # Motion since the last weighed sweep before the next one is weighed.
 UPDATE_MIN_M = 0.05
 UPDATE_MIN_RAD = 0.05

@@ -31,7 +31,7 @@ class PfParams(BaseModel):
     p_unmapped: FiniteFloat = Field(0.10, gt=0.0, lt=1.0)
     # The six rangers' errors are not independent (one table cell, one heading): each
     # cycle's log-likelihood is multiplied by this (< 1 flattens it).
-    likelihood_power: FiniteFloat = Field(0.5, gt=0.0, le=1.0)
+    likelihood_power: FiniteFloat = Field(0.35, gt=0.0, le=1.0)
     # The cloud: adaptive count between these (KLD-sampling), resampled below this share of ESS.
     min_particles: int = Field(300, ge=50, le=20000)
     max_particles: int = Field(2000, ge=50, le=20000)
