@@ -167,7 +167,8 @@ def _serve(config: DaemonConfig, args: argparse.Namespace) -> int:
             telemetry = None
         daemon.telemetry = telemetry
         if telemetry is not None:
-            telemetry.start({"period": config.cycle.period_s, "map": str(config.map), **_chair_header(daemon)})
+            telemetry.start({"period": config.cycle.period_s, "map": str(config.map), **_chair_header(daemon),
+                             "method": config.localisation.method})
         daemon.run()
         return EXIT_OK
     finally:

@@ -63,7 +63,8 @@ def _config(tmp_path: Path, links: tuple[Path, Path], sock: Path) -> Path:
     text = text.replace('avoid = "fuzzy/avoid.toml"', f'avoid = "{ROOT / "config" / "fuzzy" / "avoid.toml"}"')
     text = text.replace('seek = "fuzzy/seek.toml"', f'seek = "{ROOT / "config" / "fuzzy" / "seek.toml"}"')
     text = text.replace('socket = "/run/wheelchaird/control.sock"', f'socket = "{sock}"')
-    assert text.count('parity = "N"') == 2 and str(sock) in text
+    text = text.replace('state_dir = "/var/lib/wheelchaird"', f'state_dir = "{tmp_path / "state"}"')
+    assert text.count('parity = "N"') == 2 and str(sock) in text and str(tmp_path / "state") in text
     path = tmp_path / "wheelchaird.toml"
     path.write_text(text)
     return path

@@ -28,7 +28,7 @@ class LocalisationSettings(PfParams):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    method: Literal["ekf", "pf"] = Field("ekf", description="ekf: the paper's EKF ([ekf] table); pf: the particle filter")
+    method: Literal["ekf", "pf"] = Field("pf", description="ekf: the paper's EKF ([ekf] table); pf: the particle filter")
     # The learnt odometry calibration lives here (systemd StateDirectory=wheelchaird). None: not kept.
     state_dir: Path | None = Path("/var/lib/wheelchaird")
     # The particle filter's precomputed map tables. None: the state directory.
