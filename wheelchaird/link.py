@@ -16,6 +16,7 @@ lost port (`LinkLost`) stays lost until `reopen()` succeeds.
 
 from __future__ import annotations
 
+import errno
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -222,7 +223,12 @@ class BoardLink:
     def _lose(self, exc: BaseException) -> LinkLost:
         self.counters.lost += 1
         self.close()
-        return LinkLost(self.name, f"port {self.url} lost: {_describe(exc)}")
+        hint = ""
+        args = getattr(exc, "args", ())
+        if isinstance(exc, _TermiosError) and args[:1] == (errno.EINVAL,) and self.parity != "N":
+            # pyserial re-applies the line settings when a timeout changes: a pty refuses PARENB
+            hint = f" (the port refuses parity {self.parity}: a pseudo-terminal takes no parity, parity = \"N\")"
+        return LinkLost(self.name, f"port {self.url} lost: {_describe(exc)}{hint}")
 
     # ----- health
     @property

@@ -287,13 +287,17 @@ def test_parity_a_pty_refuses_is_a_one_line_link_error_naming_the_port_and_the_s
     name = os.ttyname(slave)
     try:
         problems = []
-        for _ in range(2):  # Linux takes PARENB on a pty's first open and refuses it (EINVAL) after
-            try:
-                BoardLink(name, parity="E", clock=MonotonicClock(), name="cb405").close()
+        for _ in range(2):  # Linux takes PARENB on a pty's first open and refuses it (EINVAL) after:
+            try:  # at the open, or when the first transaction changes the timeout (a tcsetattr)
+                with BoardLink(name, parity="E", clock=MonotonicClock(), timeout_s=0.05, name="cb405") as link:
+                    link.transact(read_pic_inputs_request())
             except LinkLost as exc:
                 problems.append(str(exc))
-        assert problems, "a pty took parity E twice: nothing to check on this kernel"
-        assert name in problems[-1] and "parity E" in problems[-1] and "\n" not in problems[-1]
+            except LinkError:
+                pass  # nobody answers on this pty: a timeout, the settings were taken
+        assert len(problems) == 2, problems
+        for problem in problems:
+            assert name in problem and "parity E" in problem and "\n" not in problem, problem
     finally:
         os.close(master)
         os.close(slave)
