@@ -276,3 +276,26 @@ def test_make_estimator_builds_the_filter_with_the_saved_calibration(tmp_path: P
     assert calib.sd_left == pytest.approx(0.004, rel=0.15)
     assert est.calibration_state == "loaded"
     assert list(tmp_path.glob("raytable-*.npz"))  # the map table was kept for the next start
+
+
+def test_the_covariance_is_consistent_over_monte_carlo_runs(room_table) -> None:
+    """NEES of the mean over Monte-Carlo runs within a factor of ~3 of the state's dimension (3).
+
+    Here, a clean 2 cm sonar against the filter's assumed 10 cm, the cloud is on the cautious side
+    (median about 1.1); on the drift family's noisier runs the median is 3.4 (docs/navigation.md).
+    The test catches a cloud that becomes over-confident (a median above 6) or absurdly wide."""
+    surfaces = build_surfaces([((s[0], s[1]), (s[2], s[3]), "w") for s in ROOM.segments()])
+    nees = []
+    for run in range(16):
+        rng = np.random.default_rng(100 + run)
+        pf = ParticleFilter(PfParams(seed=run), CHAIR, ROOM, table=room_table)
+        truth = [1.0 + 0.2 * rng.standard_normal(), 1.0 + 0.2 * rng.standard_normal(), 0.2 * rng.standard_normal()]
+        pf.reset((truth[0] + 0.1 * rng.standard_normal(), truth[1] + 0.1 * rng.standard_normal(), truth[2]),
+                 sd_xy_m=0.1, sd_theta_rad=0.05)
+        _drive(pf, truth, 6, (0.15, 0.18), rng, surfaces)
+        for _ in range(4):
+            _drive(pf, truth, 1, (0.15, 0.15), rng, surfaces)
+            e = pf.pose - np.array(truth)
+            e[2] = (e[2] + math.pi) % (2 * math.pi) - math.pi
+            nees.append(float(e @ np.linalg.solve(pf.cov, e)))
+    assert 0.5 < float(np.median(nees)) < 6.0, np.median(nees)
