@@ -97,6 +97,8 @@ MAX_ODOMETRY_GAP_S = 600.0
 MAP_EXPLAINS_M = 0.10
 # Spacing of the map's wall points the governor checks (m): below the lateral margin.
 WALL_SAMPLE_M = 0.02
+# How much longer systemd waits for READY while the particle filter's map table is built (us).
+START_EXTENSION_US = 120_000_000
 # Cycles between two writes of the learnt odometry calibration to the state directory.
 CALIBRATION_SAVE_CYCLES = 60
 # The fault of a chair whose estimate the map keeps contradicting (Localiser.suspect).
@@ -202,6 +204,10 @@ class Daemon:
         # A CB405 that was silent for a while but not reset still counted the wheels:
         # keep that travel (a reset shows as TICK_MS going back, a delta of ~2^32 ms).
         self.odometry = Odometry(self.chair.counts_per_m, self.chair.drive.track_m, max_dt_s=MAX_ODOMETRY_GAP_S)
+        if notifier is not None and config.localisation.method == "pf":
+            # the first start on a map builds the filter's table (seconds; more on a slow computer):
+            # systemd's start timeout must not run out meanwhile
+            notifier.notify(EXTEND_TIMEOUT_USEC=START_EXTENSION_US, STATUS="preparing the map for localisation")
         self.localiser: Estimator = make_estimator(config, self.chair, self.building)
         # what a screen draws once (the control socket's `map`), and who gets each status frame
         self.picture = map_picture(self.building, self.chair)

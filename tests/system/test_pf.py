@@ -149,3 +149,26 @@ def test_no_gather_turn_after_a_fault(tmp_path: Path) -> None:
         assert not any((r.governor or "").startswith("gather") for r in records[first:])
     finally:
         run.finish()
+
+
+def test_the_daemon_asks_systemd_for_time_while_the_filter_prepares_its_map(tmp_path: Path) -> None:
+    from wheelchaird.clock import MonotonicClock
+    from wheelchaird.daemon import START_EXTENSION_US, Daemon
+
+    class Recorder:
+        def __init__(self) -> None:
+            self.sent: list[dict[str, object]] = []
+
+        def notify(self, **fields: object) -> bool:
+            self.sent.append(fields)
+            return True
+
+    notifier = Recorder()
+    cfg = with_method(config(), "pf", state_dir=tmp_path / "state")
+    daemon = Daemon(cfg, MonotonicClock(), notifier=notifier)
+    assert notifier.sent and notifier.sent[0]["EXTEND_TIMEOUT_USEC"] == START_EXTENSION_US
+    assert isinstance(daemon.localiser, ParticleFilter)
+    assert list((tmp_path / "state").glob("raytable-*.npz"))  # kept for the next start
+    quiet = Recorder()
+    Daemon(with_method(config(), "ekf", state_dir=tmp_path / "state"), MonotonicClock(), notifier=quiet)
+    assert quiet.sent == []
