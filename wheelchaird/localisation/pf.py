@@ -40,7 +40,7 @@ from wheelchaird.localisation.beam import BeamModel
 from wheelchaird.localisation.calibration import CONVERGED_SD
 from wheelchaird.localisation.motion import SL, SR, ST, TH, X, Y, sample_motion
 from wheelchaird.localisation.pf_settings import PfParams
-from wheelchaird.localisation.raytable import BeamGeometry, RayTable
+from wheelchaird.localisation.raytable import BINS, BeamGeometry, RayTable
 from wheelchaird.mapfile import MapModel
 
 log = structlog.get_logger(__name__)
@@ -218,6 +218,10 @@ class ParticleFilter(Estimator):
         d = self.particles[:, :3] - mean
         d[:, 2] = (d[:, 2] + np.pi) % (2.0 * np.pi) - np.pi
         cov = (d * self.weights[:, None]).T @ d
+        # the map table resolves no finer than its cell and bearing bin, nor can the cloud: add the
+        # variance of a uniform quantisation error (step^2 / 12) of each
+        cell, step = self.table.geometry.cell_m, 2.0 * math.pi / BINS
+        cov += np.diag([cell * cell / 12.0, cell * cell / 12.0, step * step / 12.0])
         return 0.5 * (cov + cov.T)
 
     @property
