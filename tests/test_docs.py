@@ -204,3 +204,15 @@ def test_the_documented_still_recording_calibrates(tmp_path: Path, capsys: pytes
         writer.close()
     assert eval_cli.main(["calibrate", str(path), "--skip", command.group(2)]) == 0
     assert "sigma_range_m" in capsys.readouterr().out
+
+
+def test_the_readmes_fault_run_summary_is_what_the_program_prints(capsys: pytest.CaptureFixture[str]) -> None:
+    from wheelchaird import cli
+
+    scenario = ROOT / "config" / "scenarios" / "faults" / "cb405-unplug-approaching-wall.toml"
+    assert cli.main(["--emulate", "--fast", "--scenario", str(scenario)]) == 1
+    summary = capsys.readouterr().out.strip().splitlines()[-1]
+    flat = " ".join(README.split())
+    documented = re.search(r"with the cable back after 4 s \(the file as it is\) `([^`]+)`", flat)
+    assert documented is not None
+    assert summary.endswith("; " + documented.group(1)), summary
