@@ -12,9 +12,11 @@ from __future__ import annotations
 import io
 import json
 import re
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+import structlog
 
 from tests.system.harness import MAPS, cycles, start
 from wheelchaird import ctl
@@ -25,6 +27,13 @@ ROOT = Path(__file__).resolve().parents[1]
 DEPLOY = (ROOT / "docs" / "deploy.md").read_text()
 README = (ROOT / "README.md").read_text()
 NUMBER = re.compile(r"-?\d+(?:\.\d+)?")
+
+
+@pytest.fixture(autouse=True)
+def _restore_logging() -> Iterator[None]:
+    """cli.main configures structlog on the captured stderr: leave the process's logging as found."""
+    yield
+    structlog.reset_defaults()
 
 
 def _block_after(text: str, marker: str, fence: str = "```") -> str:
