@@ -91,6 +91,17 @@ class SeekController:
             return 0.0, 0.0
         return left, right
 
+    def turn(self, phi_rad: float) -> tuple[float, float]:
+        """A turn on the spot towards bearing phi: the rule base's row for d = N (d = 0), which
+        turns without going forward; `command` would call d = 0 arrived and stop."""
+        if not math.isfinite(phi_rad):
+            return 0.0, 0.0
+        out = self.rulebase.evaluate({"d": 0.0, "phi": wrap_angle(phi_rad)})
+        left, right = out["Vg"] * self._scale, out["Vd"] * self._scale
+        if not (math.isfinite(left) and math.isfinite(right)):
+            return 0.0, 0.0
+        return left, right
+
     def command_to(self, pose: tuple[float, float, float], goal: tuple[float, float]) -> tuple[float, float]:
         """Eq. 2-4 then `command`: the speeds that drive from `pose` towards `goal`."""
         d, phi = goal_polar(pose, goal)

@@ -192,9 +192,12 @@ class Daemon:
         self.escape = Escape(self.governor, enabled=config.route.escape)
         self._was_suspect = False
         self._sure_now = False
+        # the planner also answers whether a goal can be reached at all (goto), route on or off
+        polygons = [np.asarray(p.points, dtype=float) for p in self.building.polygons]
+        self.planner = RoutePlanner(self.building.segments(), polygons, config.route,
+                                    footprint=Footprint(fp.length, fp.width, fp.axle_to_back))
         if config.route.enabled:
-            polygons = [np.asarray(p.points, dtype=float) for p in self.building.polygons]
-            self.router = RouteFollower(RoutePlanner(self.building.segments(), polygons, config.route))
+            self.router = RouteFollower(self.planner)
         self.modes = ModeMachine(HysteresisSwitch(config.switch.low_m, config.switch.high_m))
         f = config.faults
         self.monitor = FaultMonitor(
@@ -447,6 +450,10 @@ class Daemon:
             )
         if not self.pose_known:
             return _refuse("no pose yet: send `pose X Y THETA` first")
+        here = self.localiser.pose
+        if not self.planner.reachable((float(here[0]), float(here[1])), (x, y)):
+            log.info("goal_refused", x=x, y=y, reason="no route")
+            return _refuse(f"no route: the map has no way from ({here[0]:.2f}, {here[1]:.2f}) to ({x:.2f}, {y:.2f})")
         was_driving = self.modes.driving
         ok, why = self.modes.request_goto(x, y)
         if not ok:
@@ -747,14 +754,19 @@ class Daemon:
         if goal is not None and pose is not None and np.all(np.isfinite(pose)):
             distance, phi = goal_polar((float(pose[0]), float(pose[1]), float(pose[2])), goal)
         seek_d, seek_phi = distance, phi
+        no_route = None
+        turn = False
         if self.router is not None and goal is not None and math.isfinite(distance) and self.modes.driving:
             # intermediate target points: steer along a route on the map, round what was heard
             pose_t = (float(pose[0]), float(pose[1]), float(pose[2]))  # type: ignore[index]
             heard = seen.heard
-            steer = self.router.steer(pose_t, goal, EchoMemory._to_world(pose_t, heard) if len(heard) else None)
+            now = self.clock.now()
+            steer = self.router.steer(pose_t, goal, EchoMemory._to_world(pose_t, heard) if len(heard) else None, now)
             if steer is not None:
                 seek_d, seek_phi = steer
-        return Planned(distance, phi, seek_d, seek_phi)
+            no_route = self.router.no_route(now)
+            turn = self.router.aligning
+        return Planned(distance, phi, seek_d, seek_phi, no_route, turn)
 
     def _stage_decide(self, polled: Polled, sensed: Sensed, loc: Localised, seen: Perceived, plan: Planned) -> Decided:
         """The mode machine: joystick, ESTOP, faults, the hysteresis switch, arrival."""
@@ -773,6 +785,12 @@ class Daemon:
         )
         before = self.modes.mode
         goal = self.modes.goal
+        if plan.no_route is not None and self.modes.driving:
+            # blocked past the retry time: stopped, not a fault (the user may move or take the joystick)
+            self.modes.request_stop(plan.no_route)
+            log.warning("no_route", reason=plan.no_route)
+            if self.router is not None:
+                self.router.reset()
         decision = self.modes.observe(obs)
         if decision.mode != before:
             log.info("mode_changed", old=before, new=decision.mode, reason=decision.reason)
@@ -789,6 +807,8 @@ class Daemon:
         if not decided.decision.drive:
             return (0.0, 0.0)
         if decided.decision.mode == "seek":
+            if plan.turn:
+                return self.seek.turn(plan.seek_phi_rad)  # onto a door's axis before it goes on
             return self.seek.command(plan.seek_d_m, plan.seek_phi_rad)
         return self.avoid.command(*seen.avoid_ranges)
 

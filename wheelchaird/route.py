@@ -7,8 +7,8 @@ control" through intermediate target points. This module gives them:
 
 - a grid over the map (`cell_m`, 0.1 m), each cell's clearance (distance to
   the nearest wall or polygon edge, or remembered echo point; 0 inside a
-  polygon);
-- A* over the 8-connected grid; a step into a cell costs its length times
+  polygon), built once per map (`route_grid`);
+- a step into a cell costs its length times
   `1 + weight * (prefer - clearance) / prefer` while the clearance is under
   `prefer_m` (the route keeps away from things when it can), and a cell
   with less than `hard_m` of clearance (the chair's half-width plus a
@@ -17,24 +17,43 @@ control" through intermediate target points. This module gives them:
   than that to a wall at the start); a cell within half a cell diagonal of
   a surface is never entered (a zero-thickness wall between two cell
   centres passes that close to one of them);
+- the cheapest way is read from a goal-rooted cost-to-go field (scipy's
+  compiled Dijkstra, once per goal and per cost grid: `route_field`), so a
+  plan from wherever the chair stands is no search;
 - string pulling: from each kept point, the farthest path point reached by
   a straight line whose every cell has at least the clearance of the
-  cells the grid path used there, so the polyline does not cut corners.
+  cells the grid path used there, so the polyline does not cut corners;
+- doors (`route_doors`): a passage narrow for the chair is entered on its
+  axis, from an approach point far enough out to turn there; the route's
+  gates are those points;
+- the rectangle is checked along the whole route, legs and the corners
+  swept by a turn on the spot (`route_fit`): a door-shaped route that does
+  not fit gives way to the plain one if that fits.
 
 `Route.carrot(pose)` is what the seeker steers at: the point `lookahead_m`
-along the route beyond the point nearest the chair. Pure computation, no I/O.
+along the route beyond the point nearest the chair, never beyond a gate the
+chair has not turned at yet. Pure computation, no I/O.
 """
 
 from __future__ import annotations
 
-import heapq
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-__all__ = ["RouteSettings", "Route", "RoutePlanner"]
+from wheelchaird.governor import Footprint
+from wheelchaird.route_doors import Gate, find_doors, shape
+from wheelchaird.route_field import CostFields
+from wheelchaird.route_field import Field as CostField
+from wheelchaird.route_fit import FootprintCheck
+from wheelchaird.route_grid import ClearanceGrid
+
+__all__ = ["RouteSettings", "Route", "RoutePlanner", "RouteFollower"]
+
+# config/chair.toml's rectangle: what a planner built without a chair checks against.
+DEFAULT_FOOTPRINT = Footprint(1.1, 0.65, 0.3)
 
 
 class RouteSettings(BaseModel):
@@ -51,8 +70,14 @@ class RouteSettings(BaseModel):
     blocked_cost: float = Field(50.0, ge=1.0, description="cost factor of a cell under hard_m")
     lookahead_m: float = Field(1.0, gt=0.0, description="the seeker steers at the route point this far ahead, m")
     replan_every: int = Field(5, ge=1, description="plan again every this many cycles (with the remembered echoes)")
-    max_expansions: int = Field(
-        15000, ge=100, description="give up a plan after this many grid cells (a cycle's time budget)")
+    doors: bool = Field(True, description="enter a passage narrow for the chair on its axis")
+    door_max_m: float = Field(1.2, gt=0.0, description="a gap at most this wide (and at least the chair's width) is a door, m")
+    approach_m: float = Field(1.5, gt=0.0, description="the approach point on a door's axis, this far before it, m")
+    exit_m: float = Field(1.0, gt=0.0, description="the route leaves a door's axis this far past it, m")
+    align_rad: float = Field(0.2, gt=0.0, description="at a gate, a heading error above this is turned on the spot, rad")
+    gate_radius_m: float = Field(0.3, gt=0.0, description="the chair is at a gate within this of its point, m")
+    no_route_s: float = Field(
+        30.0, gt=0.0, description="a route blocked by what the sonars heard is retried this long, then the chair stops, s")
     obstacle_radius_m: float = Field(0.05, ge=0.0, description="a remembered echo point is a disc this big, m")
 
 
@@ -61,11 +86,19 @@ class Route:
     """A polyline from where the chair stood to the goal (world frame)."""
 
     points: np.ndarray
+    gates: list[Gate] = field(default_factory=list)
+    misfit_m: float | None = None  # where the rectangle first does not fit (None: everywhere)
     lengths: np.ndarray = field(init=False)
+    gate_s: list[float] = field(init=False)
 
     def __post_init__(self) -> None:
         seg = np.hypot(*np.diff(self.points, axis=0).T) if len(self.points) > 1 else np.zeros(0)
         self.lengths = np.concatenate([[0.0], np.cumsum(seg)])
+        self.gate_s = [self._project(g.point)[0] for g in self.gates]
+
+    @property
+    def fits(self) -> bool:
+        return self.misfit_m is None
 
     @property
     def length_m(self) -> float:
@@ -95,183 +128,209 @@ class Route:
         t = 0.0 if span <= 0 else (s - self.lengths[i]) / span
         return self.points[i] + t * (self.points[i + 1] - self.points[i])
 
-    def carrot(self, xy: tuple[float, float] | np.ndarray, lookahead_m: float) -> tuple[np.ndarray, float, float]:
-        """(the point to steer at, the route length still to go, the chair's distance off the route)."""
+    def carrot(self, xy: tuple[float, float] | np.ndarray, lookahead_m: float,
+               stop_at_m: float = math.inf) -> tuple[np.ndarray, float, float]:
+        """(the point to steer at, the route length still to go, the chair's distance off the route);
+        the point is never beyond arc length `stop_at_m` (a gate not yet turned at)."""
         p = np.asarray(xy, dtype=float)[:2]
         s, off = self._project(p)
-        return self.at(s + lookahead_m), self.length_m - s, off
-
-
-_MOVES = [(dx, dy, math.hypot(dx, dy)) for dx in (-1, 0, 1) for dy in (-1, 0, 1) if (dx, dy) != (0, 0)]
-
-
-def _points_in_polygon(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
-    x, y = points[:, 0], points[:, 1]
-    inside = np.zeros(len(points), dtype=bool)
-    n = len(polygon)
-    for i in range(n):
-        x1, y1 = polygon[i]
-        x2, y2 = polygon[(i + 1) % n]
-        crosses = (y1 > y) != (y2 > y)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            xc = x1 + (y - y1) * (x2 - x1) / (y2 - y1)
-        inside ^= crosses & (x < xc)
-    return inside
-
-
-def _segment_distance(points: np.ndarray, segments: np.ndarray) -> np.ndarray:
-    """Distance of each point to the nearest segment (rows x1, y1, x2, y2)."""
-    out = np.full(len(points), np.inf)
-    for chunk in range(0, len(segments), 16):
-        seg = segments[chunk:chunk + 16]
-        a = seg[None, :, 0:2]
-        ab = seg[None, :, 2:4] - a
-        ap = points[:, None, :] - a
-        den = np.maximum((ab * ab).sum(axis=2), 1e-12)
-        t = np.clip((ap * ab).sum(axis=2) / den, 0.0, 1.0)
-        d = np.hypot(*(ap - t[..., None] * ab).transpose(2, 0, 1))
-        out = np.minimum(out, d.min(axis=1))
-    return out
+        return self.at(min(s + lookahead_m, max(stop_at_m, s))), self.length_m - s, off
 
 
 class RoutePlanner:
-    """The map's clearance grid, built once; `plan(start, goal, obstacles)` as often as needed."""
+    """The map's grid, static costs, doors and graph, built once; `plan(start, goal, obstacles)` as often as needed."""
 
     def __init__(self, segments: np.ndarray, polygons: list[np.ndarray], settings: RouteSettings = RouteSettings(),
-                 margin_m: float = 1.0) -> None:
+                 margin_m: float = 1.0, footprint: Footprint = DEFAULT_FOOTPRINT) -> None:
         self.settings = settings
+        s = settings
         seg = np.asarray(segments, dtype=float).reshape(-1, 4)
-        c = settings.cell_m
-        if len(seg):
-            lo = np.minimum(seg[:, 0:2], seg[:, 2:4]).min(axis=0) - margin_m
-            hi = np.maximum(seg[:, 0:2], seg[:, 2:4]).max(axis=0) + margin_m
-        else:
-            lo, hi = np.array([-10.0, -10.0]), np.array([10.0, 10.0])
-        self.origin = lo
-        self.nx = int(math.ceil((hi[0] - lo[0]) / c)) + 1
-        self.ny = int(math.ceil((hi[1] - lo[1]) / c)) + 1
-        ix, iy = np.meshgrid(np.arange(self.nx), np.arange(self.ny))
-        self.centres = lo + c * np.column_stack([ix.ravel(), iy.ravel()])
-        clear = _segment_distance(self.centres, seg) if len(seg) else np.full(len(self.centres), np.inf)
-        for poly in polygons:
-            clear[_points_in_polygon(self.centres, np.asarray(poly, dtype=float))] = 0.0
-        self.map_clearance = clear.reshape(self.ny, self.nx)
+        # clearance beyond prefer_m changes nothing the route does (and a swept disc needs less)
+        self.grid = ClearanceGrid(seg, polygons, s.cell_m, max(s.prefer_m, s.hard_m) + s.cell_m, margin_m)
+        self.origin, self.nx, self.ny = self.grid.origin, self.grid.nx, self.grid.ny
+        self.map_clearance = self.grid.clearance
+        self.fields = CostFields(self.nx, self.ny)
+        self._iy, self._ix = np.divmod(np.arange(self.nx * self.ny), self.nx)
+        self.footprint = footprint
+        self.fit = FootprintCheck(footprint, self.grid, seg)
+        self.doors = find_doors(seg, footprint.width, s.door_max_m) if s.doors else []
+        # how far before a door a turn on the spot clears it: the front corners' reach, and a cell
+        self._turn_room_m = math.hypot(footprint.front_x, footprint.width / 2.0) + s.cell_m
 
-    def cell_of(self, xy: np.ndarray) -> tuple[int, int]:
-        ix, iy = np.rint((np.asarray(xy, dtype=float)[:2] - self.origin) / self.settings.cell_m).astype(int)
-        return int(min(max(ix, 0), self.nx - 1)), int(min(max(iy, 0), self.ny - 1))
+    def cell_of(self, xy: tuple[float, float] | np.ndarray) -> tuple[int, int]:
+        return self.grid.cell_of(xy)
+
+    def _obstacles(self, obstacles: np.ndarray | None) -> np.ndarray | None:
+        """Echo points snapped to half a cell (so one cost grid serves the cycles that heard the same)."""
+        if obstacles is None or not len(obstacles):
+            return None
+        pts = np.asarray(obstacles, dtype=float).reshape(-1, 2)
+        pts = pts[np.all(np.isfinite(pts), axis=1)]
+        if not len(pts):
+            return None
+        q = self.settings.cell_m / 2.0
+        return np.unique(np.rint(pts / q), axis=0) * q
 
     def clearance(self, obstacles: np.ndarray | None = None) -> np.ndarray:
-        """The clearance grid with the given obstacle points (world frame) added."""
-        clear = self.map_clearance
-        if obstacles is None or not len(obstacles):
-            return clear
-        pts = np.asarray(obstacles, dtype=float).reshape(-1, 2)
-        # only cells near a point can change: work on the points' bounding box
-        reach = self.settings.prefer_m
-        lo = self.cell_of(pts.min(axis=0) - reach)
-        hi = self.cell_of(pts.max(axis=0) + reach)
-        clear = clear.copy()
-        sub = self.centres.reshape(self.ny, self.nx, 2)[lo[1]:hi[1] + 1, lo[0]:hi[0] + 1].reshape(-1, 2)
-        d = np.full(len(sub), np.inf)
-        for k in range(0, len(pts), 64):
-            chunk = pts[k:k + 64]
-            d = np.minimum(d, np.hypot(sub[:, None, 0] - chunk[None, :, 0], sub[:, None, 1] - chunk[None, :, 1]).min(axis=1))
-        d = np.maximum(d - self.settings.obstacle_radius_m, 0.0)
-        block = clear[lo[1]:hi[1] + 1, lo[0]:hi[0] + 1]
-        clear[lo[1]:hi[1] + 1, lo[0]:hi[0] + 1] = np.minimum(block, d.reshape(block.shape))
-        return clear
+        """The clearance grid (capped) with the given obstacle points (world frame) added."""
+        return self.grid.with_obstacles(self._obstacles(obstacles), self.settings.obstacle_radius_m)
 
-    def plan(self, start: tuple[float, float] | np.ndarray, goal: tuple[float, float] | np.ndarray,
-             obstacles: np.ndarray | None = None) -> Route | None:
-        """A route from start to goal, or None when the goal is inside an obstacle or walled off."""
+    def _factor(self, clear: np.ndarray) -> np.ndarray:
+        """The cost factor of entering each cell."""
         s = self.settings
-        clear = self.clearance(obstacles)
-        start_xy = np.asarray(start, dtype=float)[:2]
-        goal_xy = np.asarray(goal, dtype=float)[:2]
-        if not (np.all(np.isfinite(start_xy)) and np.all(np.isfinite(goal_xy))):
-            return None
-        sx, sy = self.cell_of(start_xy)
-        gx, gy = self.cell_of(goal_xy)
-        if clear[gy, gx] <= s.cell_m * math.sqrt(0.5):
-            return None
-        # the cost factor of entering each cell
         factor = 1.0 + s.weight * np.clip((s.prefer_m - clear) / s.prefer_m, 0.0, 1.0)
         factor = np.where(clear < s.hard_m, s.blocked_cost, factor)
         # A wall (zero thickness) between two neighbouring cell centres passes within half
         # a diagonal of one of them: such cells are never entered.
-        factor = np.where(clear <= s.cell_m * math.sqrt(0.5), np.inf, factor)
-        fac = factor.ravel().tolist()
-        nx, ny = self.nx, self.ny
-        start_i, goal_i = sy * nx + sx, gy * nx + gx
-        cost = {start_i: 0.0}
-        parent = {start_i: start_i}
-        closed = bytearray(nx * ny)
-        heap = [(0.0, 0.0, start_i)]
-        found = False
-        expanded = 0
-        while heap:
-            _, g, node = heapq.heappop(heap)
-            if closed[node]:
-                continue
-            if node == goal_i:
-                found = True
-                break
-            closed[node] = 1
-            expanded += 1
-            if expanded > s.max_expansions:
-                return None  # the cycle has a deadline: the seeker heads for the goal itself
-            y, x = divmod(node, nx)
-            for dx, dy, step in _MOVES:
-                x2, y2 = x + dx, y + dy
-                if not (0 <= x2 < nx and 0 <= y2 < ny):
-                    continue
-                nxt = y2 * nx + x2
-                f = fac[nxt]
-                if closed[nxt] or f == math.inf:
-                    continue
-                g2 = g + step * f
-                if g2 < cost.get(nxt, math.inf):
-                    cost[nxt] = g2
-                    parent[nxt] = node
-                    heapq.heappush(heap, (g2 + math.hypot(x2 - gx, y2 - gy), g2, nxt))
-        if not found:
+        return np.where(clear <= s.cell_m * math.sqrt(0.5), np.inf, factor)
+
+    def _field(self, goal_i: int, obs: np.ndarray | None, clear: np.ndarray) -> CostField:
+        key = b"" if obs is None else obs.tobytes()
+        return self.fields.field((key,), goal_i, lambda: self._factor(clear))
+
+    def _cells(self, start_xy: np.ndarray, goal_xy: np.ndarray, obstacles: np.ndarray | None
+               ) -> tuple[list[int], np.ndarray, np.ndarray | None] | None:
+        s = self.settings
+        if not (np.all(np.isfinite(start_xy)) and np.all(np.isfinite(goal_xy))):
             return None
-        cells = [goal_i]
-        while cells[-1] != start_i:
-            cells.append(parent[cells[-1]])
-        cells.reverse()
-        ij = np.array([divmod(c, nx) for c in cells])  # (iy, ix)
-        pts = self.origin + s.cell_m * ij[:, ::-1].astype(float)
+        obs = self._obstacles(obstacles)
+        clear = self.grid.with_obstacles(obs, s.obstacle_radius_m)
+        gx, gy = self.cell_of(goal_xy)
+        if clear[gy, gx] <= s.cell_m * math.sqrt(0.5):
+            return None
+        sx, sy = self.cell_of(start_xy)
+        goal_i, start_i = gy * self.nx + gx, sy * self.nx + sx
+        static = self._field(goal_i, None, self.map_clearance)
+        if obs is None or not static.reachable(start_i):
+            cells = static.path(start_i)  # echoes only add cost: what the map cannot reach stays so
+        else:
+            cells = self._field_round(goal_i, start_i, obs, clear, static).path(start_i)
+        if cells is None:
+            return None
+        return cells, clear, obs
+
+    def _field_round(self, goal_i: int, start_i: int, obs: np.ndarray, clear: np.ndarray,
+                     static: CostField) -> CostField:
+        """The field with the echoes, searched only where the cheapest way from the start can lie.
+
+        Echoes only raise costs, so the map's field `static` is a lower bound of the cost to go,
+        and a step costs at least its length: a cell u is on a way of cost <= U only if
+        static(u) + |start - u| <= U, and a search limited to those cells and to cost U finds
+        the cheapest way whenever its cost is <= U. U: a small detour first, then what the map's
+        route costs among the echoes (a way that exists) or, when the echoes block it, a wide
+        guess, then the whole grid. Exact in every case; the field is kept for this start only."""
+        key = (obs.tobytes(), start_i)
+        hit = self.fields.cached(key, goal_i)
+        if hit is not None:
+            return hit
+        factor = self._factor(clear)
+        flat = factor.ravel()
+        cells = static.path(start_i)
+        assert cells is not None
+        steps = np.hypot(*np.diff(np.column_stack(np.divmod(np.asarray(cells), self.nx)), axis=0).T)
+        known = float((steps * flat[np.asarray(cells[1:], dtype=int)]).sum()) if len(cells) > 1 else 0.0
+        c0 = float(static.cost[start_i])
+        sy, sx = divmod(start_i, self.nx)
+        reach = static.cost + np.hypot(self._ix - sx, self._iy - sy)
+        # a small detour first; then what the map's route costs now (a way that exists), or a
+        # wide guess when the echoes block it; then the whole grid
+        bounds = sorted({min(1.1 * c0 + 10.0, known), known if math.isfinite(known) else 1.5 * c0 + 30.0})
+        field = None
+        for bound in bounds:
+            limit = bound * (1.0 + 1e-9) + 1e-9
+            field = self.fields.search(np.where(reach <= limit, flat, np.inf), goal_i, limit)
+            if field.reachable(start_i):
+                break
+        if field is None or not field.reachable(start_i):
+            field = self.fields.search(factor, goal_i)
+        self.fields.keep(key, goal_i, field)
+        return field
+
+    def reachable(self, start: tuple[float, float] | np.ndarray, goal: tuple[float, float] | np.ndarray,
+                  obstacles: np.ndarray | None = None) -> bool:
+        """Whether any route joins start and goal on the map (and round the given echoes)."""
+        return self._cells(np.asarray(start, dtype=float)[:2], np.asarray(goal, dtype=float)[:2], obstacles) is not None
+
+    def plan(self, start: tuple[float, float] | np.ndarray, goal: tuple[float, float] | np.ndarray,
+             obstacles: np.ndarray | None = None, entered: frozenset[tuple[float, float]] = frozenset()
+             ) -> Route | None:
+        """A route from start to goal, or None when the goal is inside an obstacle or walled off;
+        `entered`: the doors (`Door.key`) the chair was turned onto already (no gate again)."""
+        start_xy = np.asarray(start, dtype=float)[:2]
+        goal_xy = np.asarray(goal, dtype=float)[:2]
+        found = self._cells(start_xy, goal_xy, obstacles)
+        if found is None:
+            return None
+        cells, clear, obs = found
+        ij = np.column_stack(np.divmod(np.asarray(cells), self.nx))  # (iy, ix)
+        pts = self.origin + self.settings.cell_m * ij[:, ::-1].astype(float)
         pts[0], pts[-1] = start_xy, goal_xy
-        return Route(self._pull_string(pts, ij, clear))
+        plain = self._pull_string(pts, ij, clear)
+        r = self.settings.obstacle_radius_m
+        if self.doors:
+            shaped, gates = shape(plain, self.doors, self.settings.approach_m, self.settings.exit_m,
+                                  self.settings.gate_radius_m, self._turn_room_m, entered)
+            if len(shaped) != len(plain) or gates:
+                misfit = self.fit.first_misfit(shaped, clear, obs, r)
+                if misfit is None:
+                    return Route(shaped, gates=gates)
+                plain_misfit = self.fit.first_misfit(plain, clear, obs, r)
+                if plain_misfit is None:
+                    return Route(plain)
+                return Route(shaped, gates=gates, misfit_m=misfit)
+        return Route(plain, misfit_m=self.fit.first_misfit(plain, clear, obs, r))
+
+    def _lines_clear(self, p0: np.ndarray, ends: np.ndarray, need: np.ndarray, clear: np.ndarray) -> np.ndarray:
+        """For each end, whether every cell of the straight line from p0 has at least its need."""
+        step = self.settings.cell_m / 2.0
+        lengths = np.hypot(*(ends - p0).T)
+        n = np.maximum(np.ceil(lengths / step).astype(int), 1) + 1
+        line = np.repeat(np.arange(len(ends)), n)
+        first = np.concatenate([[0], np.cumsum(n)[:-1]])
+        t = (np.arange(int(n.sum())) - first[line]) / (n[line] - 1)
+        xy = p0 + t[:, None] * (ends[line] - p0)
+        c = np.rint((xy - self.origin) / self.settings.cell_m).astype(int)
+        cx = np.clip(c[:, 0], 0, self.nx - 1)
+        cy = np.clip(c[:, 1], 0, self.ny - 1)
+        ok = clear[cy, cx] >= need[line] - 1e-9
+        return np.logical_and.reduceat(ok, first)
 
     def _pull_string(self, pts: np.ndarray, ij: np.ndarray, clear: np.ndarray) -> np.ndarray:
         """Keep a point only where a straight line from the last kept one would lose clearance."""
         need = np.minimum(clear[ij[:, 0], ij[:, 1]], self.settings.prefer_m)
         kept = [0]
         i = 0
-        step = self.settings.cell_m / 2.0
-        while i < len(pts) - 1:
+        last = len(pts) - 1
+        while i < last:
+            floor = np.minimum.accumulate(need[i:])  # need[i..j].min() for each j
+            # coarse: i+2, i+4, i+8, ... and the end; then every point between the last line
+            # that held and the first that did not
+            coarse = sorted({min(i + (1 << k), last) for k in range(1, max(last - i, 2).bit_length() + 1)})
+            coarse = [j for j in coarse if j > i + 1]
             best = i + 1
-            for j in range(i + 2, len(pts)):
-                n = max(int(math.ceil(np.hypot(*(pts[j] - pts[i])) / step)), 1)
-                line = pts[i] + np.linspace(0.0, 1.0, n + 1)[:, None] * (pts[j] - pts[i])
-                cx, cy = np.rint((line - self.origin) / self.settings.cell_m).astype(int).T
-                cx = np.clip(cx, 0, self.nx - 1)
-                cy = np.clip(cy, 0, self.ny - 1)
-                if not np.all(clear[cy, cx] >= need[i:j + 1].min() - 1e-9):
-                    break
-                best = j
+            if coarse:
+                cj = np.asarray(coarse)
+                ok = self._lines_clear(pts[i], pts[cj], floor[cj - i], clear)
+                fail = int(np.argmin(ok)) if not ok.all() else len(cj)
+                lo = int(cj[fail - 1]) if fail > 0 else i + 1
+                hi = int(cj[fail]) if fail < len(cj) else None
+                best = lo
+                if hi is not None and hi - lo > 1:
+                    fj = np.arange(lo + 1, hi)
+                    fine = self._lines_clear(pts[i], pts[fj], floor[fj - i], clear)
+                    held = int(np.argmin(fine)) if not fine.all() else len(fj)
+                    if held > 0:
+                        best = int(fj[held - 1])
             kept.append(best)
             i = best
         return pts[kept]
 
-
 class RouteFollower:
     """The daemon's use of the planner: keeps a route to the goal, plans again every
     `replan_every` cycles (with the remembered echoes as obstacles) or when the chair
-    is off it, and says where the seeker should steer."""
+    is off it, and says where the seeker should steer: at a door's gate it first turns
+    the chair on the spot onto the door's axis (distance 0 to the seeker: its rule base
+    turns on the spot there), then follows the axis through."""
 
     def __init__(self, planner: RoutePlanner) -> None:
         self.planner = planner
@@ -279,17 +338,34 @@ class RouteFollower:
         self.route: Route | None = None
         self.goal: tuple[float, float] | None = None
         self._age = 0
+        self._turned: set[tuple[float, float]] = set()  # doors whose axis the chair was turned onto
+        self.aligning = False  # the last steer asked for a turn on the spot at a gate
+        self.blocked_since: float | None = None  # when plans round the heard echoes began to fail
+        self.blocked_why = ""
 
     def reset(self) -> None:
         """Forget the route (a new goal, a new pose)."""
         self.route = None
         self.goal = None
         self._age = 0
+        self._turned = set()
+        self.aligning = False
+        self.blocked_since = None
+        self.blocked_why = ""
+
+    def no_route(self, t_s: float) -> str | None:
+        """The reason to stop when the route has been blocked for `no_route_s` (else None)."""
+        if self.blocked_since is None or t_s - self.blocked_since < self.settings.no_route_s:
+            return None
+        return f"no route: {self.blocked_why} for {t_s - self.blocked_since:.0f} s"
 
     def steer(self, pose: tuple[float, float, float], goal: tuple[float, float],
-              obstacles: np.ndarray | None = None) -> tuple[float, float] | None:
-        """(distance along the route to the goal, bearing of the steering point relative to the
-        heading), or None when there is no route (the seeker then heads for the goal itself)."""
+              obstacles: np.ndarray | None = None, t_s: float = 0.0) -> tuple[float, float] | None:
+        """(distance for the seeker, bearing of the steering point relative to the heading), or
+        None when there is no route (the seeker then heads for the goal itself). The distance is
+        the route length still to go, the distance to a gate ahead, or 0 to turn on the spot.
+        A plan that finds no way round the heard echoes (or none on the map) starts the
+        `no_route` clock at `t_s`; the first plan that finds one stops it."""
         s = self.settings
         x, y, theta = pose
         if self.goal != goal:
@@ -299,14 +375,50 @@ class RouteFollower:
         if self.route is not None:
             _, _, off = self.route.carrot((x, y), s.lookahead_m)
         if self.route is None or self._age >= s.replan_every or off > 2.0 * s.cell_m + s.lookahead_m / 2.0:
-            route = self.planner.plan((x, y), goal, obstacles)
-            if route is None and obstacles is not None and len(obstacles):
-                route = self.planner.plan((x, y), goal)  # walled in by echoes: the map's route
+            entered = frozenset(self._turned)
+            route = self.planner.plan((x, y), goal, obstacles, entered)
+            why = ""
+            if route is None:
+                heard = obstacles is not None and len(obstacles) > 0
+                why = "what the sonars heard blocks every way to the goal" if heard else "the map has no way to the goal"
+                if heard:
+                    route = self.planner.plan((x, y), goal, None, entered)  # walled in by echoes: the map's route
+            if route is None or why:
+                if self.blocked_since is None:
+                    self.blocked_since = t_s
+                self.blocked_why = why
+            else:
+                self.blocked_since = None
             self.route = route
             self._age = 0
         self._age += 1
+        self.aligning = False
         if self.route is None:
             return None
-        carrot, remaining, _ = self.route.carrot((x, y), s.lookahead_m)
-        phi = math.atan2(carrot[1] - y, carrot[0] - x) - theta
-        return remaining, math.atan2(math.sin(phi), math.cos(phi))
+        route = self.route
+        here = np.array([x, y])
+        along, _ = route._project(here)
+        pending = next(((g, gs) for g, gs in zip(route.gates, route.gate_s)
+                        if g.door.key not in self._turned and gs >= along - s.gate_radius_m), None)
+        stop_at = math.inf
+        to_gate = math.inf
+        if pending is not None:
+            gate, gate_s = pending
+            to_gate = float(np.hypot(*(gate.point - here)))
+            if to_gate <= s.gate_radius_m:
+                carrot, _, _ = route.carrot(here, s.lookahead_m)
+                phi = _bearing(carrot, x, y, theta)
+                if abs(phi) > s.align_rad:
+                    self.aligning = True
+                    return 0.0, phi  # on the spot onto the axis (the governor checks the turn)
+                self._turned.add(gate.door.key)
+                to_gate = math.inf
+            else:
+                stop_at = gate_s
+        carrot, remaining, _ = route.carrot(here, s.lookahead_m, stop_at)
+        return min(remaining, to_gate), _bearing(carrot, x, y, theta)
+
+
+def _bearing(point: np.ndarray, x: float, y: float, theta: float) -> float:
+    phi = math.atan2(point[1] - y, point[0] - x) - theta
+    return math.atan2(math.sin(phi), math.cos(phi))

@@ -79,6 +79,8 @@ class Planned:
     phi_rad: float
     seek_d_m: float
     seek_phi_rad: float
+    no_route: str | None = None  # the route stayed blocked past its retry time: stop with this reason
+    turn: bool = False  # at a door's gate: turn on the spot towards seek_phi_rad (onto the axis)
 
 
 @dataclass

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
 from wheelchaird.route import Route, RouteFollower, RoutePlanner, RouteSettings
 
@@ -103,3 +104,189 @@ def test_follower_steers_at_the_route_and_replans() -> None:
     # the chair pointing at the goal along a straight route: no turn asked
     remaining, phi = follower.steer((1.0, 3.0, math.pi / 2), (1.0, 5.0))  # type: ignore[misc]
     assert abs(phi) < 1e-6 and math.isclose(remaining, 2.0, abs_tol=1e-6)
+
+
+# --- the compiled search, the grid, doors, the footprint and no route --------------------------
+
+import heapq  # noqa: E402
+
+from wheelchaird.route_doors import find_doors  # noqa: E402
+from wheelchaird.route_grid import segment_distance  # noqa: E402
+
+DOOR_WALLS = ROOM + [((4.0, 0.0), (4.0, 2.55)), ((4.0, 3.45), (4.0, 6.0))]  # 0.9 m door at (4, 3)
+
+
+def _reference_cost(factor: np.ndarray, start: tuple[int, int], goal: tuple[int, int]) -> float:
+    """Textbook Dijkstra (heapq) on the 8-connected grid: a step into a cell costs length x factor."""
+    ny, nx = factor.shape
+    best = {start: 0.0}
+    heap = [(0.0, start)]
+    while heap:
+        g, (x, y) = heapq.heappop(heap)
+        if (x, y) == goal:
+            return g
+        if g > best[(x, y)]:
+            continue
+        for dx in (-1, 0, 1):
+            for dy in (-1, 0, 1):
+                x2, y2 = x + dx, y + dy
+                if (dx, dy) == (0, 0) or not (0 <= x2 < nx and 0 <= y2 < ny) or not np.isfinite(factor[y2, x2]):
+                    continue
+                g2 = g + math.hypot(dx, dy) * factor[y2, x2]
+                if g2 < best.get((x2, y2), math.inf):
+                    best[(x2, y2)] = g2
+                    heapq.heappush(heap, (g2, (x2, y2)))
+    return math.inf
+
+
+def test_the_cost_to_go_field_is_the_cheapest_way_and_its_path_costs_that() -> None:
+    planner = RoutePlanner(_segments(ROOM, [BOX]), [BOX])
+    clear = planner.clearance()
+    factor = planner._factor(clear)
+    goal, start = planner.cell_of((7.0, 3.2)), planner.cell_of((1.0, 2.9))
+    field = planner._field(goal[1] * planner.nx + goal[0], None, clear)
+    cells = field.path(start[1] * planner.nx + start[0])
+    assert cells is not None and cells[-1] == goal[1] * planner.nx + goal[0]
+    expected = _reference_cost(factor, start, goal)
+    assert field.cost[cells[0]] == pytest.approx(expected, rel=1e-9)
+    walked = 0.0
+    for a, b in zip(cells[:-1], cells[1:]):
+        (ya, xa), (yb, xb) = divmod(a, planner.nx), divmod(b, planner.nx)
+        assert max(abs(xa - xb), abs(ya - yb)) == 1  # neighbours
+        walked += math.hypot(xa - xb, ya - yb) * factor[yb, xb]
+    assert walked == pytest.approx(expected, rel=1e-9)
+
+
+def test_a_plan_to_the_same_goal_on_the_same_grid_searches_nothing() -> None:
+    planner = RoutePlanner(_segments(DOOR_WALLS), [])
+    assert planner.plan((1.0, 1.0), (7.0, 5.0)) is not None
+    searches = planner.fields.searches
+    for x in (1.2, 1.5, 2.0, 2.5):
+        assert planner.plan((x, 1.0), (7.0, 5.0)) is not None
+    assert planner.fields.searches == searches
+    # echoes change the grid: one search, then the same echoes from the same cell cost none
+    echoes = np.array([[2.0, 3.0], [2.0, 3.1]])
+    planner.plan((1.0, 1.0), (7.0, 5.0), echoes)
+    planner.plan((1.01, 1.0), (7.0, 5.0), echoes + 0.001)  # the same cells
+    assert planner.fields.searches == searches + 1
+
+
+@pytest.mark.parametrize("echoes", [
+    np.array([[2.0, 2.0], [2.1, 2.0], [2.2, 2.0]]),  # beside the map's route: its cost bounds the search
+    np.column_stack([np.full(9, 4.0), np.linspace(2.6, 3.4, 9)]) + [0.0, 0.0],  # in the door: a guess, then all
+    np.column_stack([np.linspace(1.5, 3.5, 21), np.full(21, 1.6)]),  # a fence across the room
+], ids=["beside", "in-the-door", "fence"])
+def test_the_search_round_echoes_finds_the_cheapest_way_where_the_whole_grid_would(echoes: np.ndarray) -> None:
+    planner = RoutePlanner(_segments(DOOR_WALLS), [])
+    start, goal = (1.0, 1.0), (7.0, 5.0)
+    found = planner._cells(np.array(start), np.array(goal), echoes)
+    clear = planner.clearance(echoes)
+    expected = _reference_cost(planner._factor(clear), planner.cell_of(start), planner.cell_of(goal))
+    if not math.isfinite(expected):
+        assert found is None
+        return
+    assert found is not None
+    cells = found[0]
+    factor = planner._factor(clear)
+    walked = sum(math.hypot(*np.subtract(divmod(b, planner.nx), divmod(a, planner.nx))) * factor.ravel()[b]
+                 for a, b in zip(cells[:-1], cells[1:]))
+    assert walked == pytest.approx(expected, rel=1e-9)
+
+
+def test_the_grid_clearance_is_the_exact_distance_up_to_its_cap() -> None:
+    seg = _segments(DOOR_WALLS, [BOX])
+    planner = RoutePlanner(seg, [BOX])
+    g = planner.grid
+    gx, gy = np.meshgrid(g.xs, g.ys)
+    pts = np.column_stack([gx.ravel(), gy.ravel()])
+    exact = np.min([segment_distance(pts, row) for row in seg], axis=0).reshape(g.ny, g.nx)
+    inside = (gx > 3.5) & (gx < 4.5) & (gy > 2.5) & (gy < 3.5)
+    exact[inside] = 0.0
+    assert np.allclose(g.clearance, np.minimum(exact, g.cap_m))
+    assert g.cap_m >= planner.settings.prefer_m
+
+
+def test_doors_are_the_gaps_narrow_for_the_chair() -> None:
+    doors = find_doors(_segments(DOOR_WALLS), 0.65, 1.2)
+    assert len(doors) == 1
+    door = doors[0]
+    assert np.allclose(door.middle, (4.0, 3.0)) and door.width_m == pytest.approx(0.9)
+    assert abs(abs(door.normal[0]) - 1.0) < 1e-9  # the axis runs across the wall x = 4
+    wide = ROOM + [((4.0, 0.0), (4.0, 2.3)), ((4.0, 3.7), (4.0, 6.0))]  # 1.4 m: not a door
+    assert find_doors(_segments(wide), 0.65, 1.2) == []
+    narrow = ROOM + [((4.0, 0.0), (4.0, 2.7)), ((4.0, 3.3), (4.0, 6.0))]  # 0.6 m: the chair cannot pass
+    assert find_doors(_segments(narrow), 0.65, 1.2) == []
+    assert find_doors(_segments(ROOM, [BOX]), 0.65, 1.2) == []  # a box 2.5 m from every wall
+
+
+def test_an_oblique_route_enters_the_door_on_its_axis_from_an_approach_point() -> None:
+    planner = RoutePlanner(_segments(DOOR_WALLS), [])
+    route = planner.plan((1.0, 0.8), (7.0, 5.2))
+    assert route is not None and route.fits and len(route.gates) == 1
+    gate = route.gates[0]
+    s = planner.settings
+    assert np.allclose(gate.point, (4.0 - s.approach_m, 3.0))
+    assert gate.heading == pytest.approx(0.0)
+    # from the approach point to the exit point the route runs on the axis y = 3
+    s_gate = route.gate_s[0]
+    on_axis = np.array([route.at(v) for v in np.linspace(s_gate, s_gate + s.approach_m + s.exit_m, 50)])
+    assert np.allclose(on_axis[:, 1], 3.0, atol=1e-6)
+    # head-on, from on the axis further out: the same approach point, a straight route
+    straight = planner.plan((1.0, 3.0), (7.0, 3.0))
+    assert straight is not None and np.allclose(straight.points[:, 1], 3.0)
+
+
+def test_the_rectangle_is_checked_along_the_route_with_its_swept_corners() -> None:
+    planner = RoutePlanner(_segments(DOOR_WALLS), [])
+    fit = planner.fit
+    clear = planner.clearance()
+    # on the door's axis the 0.65 m chair passes the 0.9 m door
+    assert fit.first_misfit(np.array([[1.0, 3.0], [7.0, 3.0]]), clear) is None
+    # 0.3 m off the axis its side meets the jamb
+    assert fit.first_misfit(np.array([[1.0, 3.3], [7.0, 3.3]]), clear) is not None
+    # a turn on the spot 0.5 m from a wall sweeps the front corners into it (they reach 0.86 m),
+    # the same turn 1.2 m out does not
+    assert fit.first_misfit(np.array([[2.0, 0.5], [5.0, 0.5], [5.0, 2.5]]), clear) is not None
+    assert fit.first_misfit(np.array([[1.0, 1.2], [2.5, 1.2], [2.5, 2.5]]), clear) is None
+
+
+def test_the_follower_turns_onto_the_axis_at_the_gate_then_follows_it() -> None:
+    follower = RouteFollower(RoutePlanner(_segments(DOOR_WALLS), []))
+    goal = (7.0, 5.2)
+    d, phi = follower.steer((1.0, 0.8, 0.0), goal)  # type: ignore[misc]
+    gate = follower.route.gates[0]  # type: ignore[union-attr]
+    assert not follower.aligning and d < 3.0  # heading for the gate, slowing there
+    # at the gate, facing 90 degrees off the axis: a turn on the spot towards it
+    at_gate = (float(gate.point[0]) + 0.05, float(gate.point[1]) - 0.1, math.pi / 2)
+    d, phi = follower.steer(at_gate, goal)  # type: ignore[misc]
+    assert follower.aligning and d == 0.0 and phi < -1.0
+    # turned onto the axis: no more turning, the carrot ahead on the axis
+    d, phi = follower.steer((at_gate[0], at_gate[1], 0.05), goal)  # type: ignore[misc]
+    assert not follower.aligning and abs(phi) < 0.3 and d > 3.0
+    follower._age = 99  # a re-plan from the same place keeps the door turned
+    follower.steer((at_gate[0] + 0.3, at_gate[1], 0.05), goal)
+    assert not follower.aligning and follower.route is not None and not follower.route.gates
+
+
+def test_a_closed_room_has_no_route_and_costs_no_more_than_an_open_one() -> None:
+    closed = RoutePlanner(_segments(ROOM + [((4.0, 0.0), (4.0, 6.0))]), [])
+    assert not closed.reachable((1.0, 3.0), (7.0, 3.0))
+    assert closed.reachable((1.0, 3.0), (2.0, 5.0))
+    field = closed._field(closed.cell_of((7.0, 3.0))[1] * closed.nx + closed.cell_of((7.0, 3.0))[0], None,
+                          closed.clearance())
+    assert np.isfinite(field.cost).sum() < 0.6 * field.cost.size  # only the goal's room was searched
+
+
+def test_a_route_blocked_by_echoes_is_retried_then_no_route() -> None:
+    planner = RoutePlanner(_segments(DOOR_WALLS), [], RouteSettings(no_route_s=20.0))
+    follower = RouteFollower(planner)
+    wall_in_door = np.column_stack([np.full(10, 4.0), np.linspace(2.55, 3.45, 10)])
+    goal = (7.0, 3.0)
+    assert follower.steer((1.0, 3.0, 0.0), goal, wall_in_door, t_s=100.0) is not None  # the map's route
+    assert follower.blocked_since == 100.0 and follower.no_route(110.0) is None
+    reason = follower.no_route(120.0)
+    assert reason is not None and reason.startswith("no route")
+    # the echoes clear (someone moved): the next plan finds the way, the clock stops
+    follower._age = 99
+    follower.steer((1.0, 3.0, 0.0), goal, None, t_s=121.0)
+    assert follower.blocked_since is None and follower.no_route(200.0) is None

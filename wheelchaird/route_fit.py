@@ -1,0 +1,129 @@
+"""Whether the chair's rectangle fits along a route: straight legs and the corners it turns on the spot.
+
+The rectangle (the governor's `Footprint`) is covered by discs on its centre
+line, `spacing_m` apart, each of radius sqrt((w/2)^2 + (spacing/2)^2), so a
+pose fits when every disc centre has at least that radius (plus `margin_m`)
+of clearance. Poses are taken every `step_m` along each leg with the leg's
+heading, and at each vertex the headings between the two legs every
+`turn_step_rad` (the swept corners of a turn on the spot, the worst a
+follower does there). Clearance is read from the route's grid (bilinear);
+only where the grid says a disc is within a cell of touching is it measured
+exactly against the map's segments and the echo points. Pure computation.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from wheelchaird.governor import Footprint
+from wheelchaird.route_grid import ClearanceGrid
+
+__all__ = ["FootprintCheck"]
+
+
+def _wrap(a: np.ndarray | float) -> np.ndarray | float:
+    return (np.asarray(a) + math.pi) % (2.0 * math.pi) - math.pi
+
+
+class FootprintCheck:
+    """`first_misfit(points, clearance, obstacles)`: the arc length where the rectangle first does not fit."""
+
+    def __init__(self, footprint: Footprint, grid: ClearanceGrid, segments: np.ndarray, margin_m: float = 0.02,
+                 spacing_m: float = 0.1, step_m: float = 0.05, turn_step_rad: float = math.radians(3.0),
+                 skip_m: float = 0.5) -> None:
+        n = max(int(math.ceil(footprint.length / spacing_m)), 1)
+        spacing = footprint.length / n
+        self.body_x = footprint.back_x + spacing * (np.arange(n) + 0.5)
+        self.radius = math.hypot(footprint.width / 2.0, spacing / 2.0)
+        self.margin = margin_m
+        self.grid = grid
+        self.segments = np.asarray(segments, dtype=float).reshape(-1, 4)
+        self.step_m = step_m
+        self.turn_step = turn_step_rad
+        self.skip_m = skip_m
+
+    def poses(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(poses (n, 3) along the route and at its turns, the arc length of each)."""
+        rows = []
+        arcs = []
+        s0 = 0.0
+        heading_prev = None
+        for a, b in zip(points[:-1], points[1:]):
+            d = b - a
+            length = float(np.hypot(*d))
+            if length < 1e-9:
+                continue
+            h = math.atan2(d[1], d[0])
+            if heading_prev is not None:
+                turn = float(_wrap(h - heading_prev))
+                k = int(abs(turn) // self.turn_step) + 1
+                for f in np.linspace(0.0, 1.0, k + 1)[1:-1]:
+                    rows.append((a[0], a[1], heading_prev + f * turn))
+                    arcs.append(s0)
+            t = np.arange(0.0, length, self.step_m)
+            for v in t:
+                rows.append((a[0] + d[0] * v / length, a[1] + d[1] * v / length, h))
+                arcs.append(s0 + v)
+            s0 += length
+            heading_prev = h
+        if heading_prev is not None:
+            rows.append((points[-1][0], points[-1][1], heading_prev))
+            arcs.append(s0)
+        return np.asarray(rows, dtype=float).reshape(-1, 3), np.asarray(arcs, dtype=float)
+
+    def _bilinear(self, clear: np.ndarray, xy: np.ndarray) -> np.ndarray:
+        g = self.grid
+        f = (xy - g.origin) / g.cell_m
+        fx = np.clip(f[:, 0], 0.0, g.nx - 1.000001)
+        fy = np.clip(f[:, 1], 0.0, g.ny - 1.000001)
+        x0 = fx.astype(int)
+        y0 = fy.astype(int)
+        tx, ty = fx - x0, fy - y0
+        c00, c10 = clear[y0, x0], clear[y0, x0 + 1]
+        c01, c11 = clear[y0 + 1, x0], clear[y0 + 1, x0 + 1]
+        return (c00 * (1 - tx) + c10 * tx) * (1 - ty) + (c01 * (1 - tx) + c11 * tx) * ty
+
+    def _exact(self, xy: np.ndarray, obstacles: np.ndarray | None, obstacle_radius_m: float) -> np.ndarray:
+        out = np.full(len(xy), np.inf)
+        seg = self.segments
+        if len(seg):
+            a = seg[None, :, 0:2]
+            ab = seg[None, :, 2:4] - a
+            ap = xy[:, None, :] - a
+            den = np.maximum((ab * ab).sum(axis=2), 1e-12)
+            t = np.clip((ap * ab).sum(axis=2) / den, 0.0, 1.0)
+            out = np.hypot(*(ap - t[..., None] * ab).transpose(2, 0, 1)).min(axis=1)
+        if obstacles is not None and len(obstacles):
+            d = np.hypot(xy[:, None, 0] - obstacles[None, :, 0], xy[:, None, 1] - obstacles[None, :, 1])
+            out = np.minimum(out, np.maximum(d.min(axis=1) - obstacle_radius_m, 0.0))
+        return out
+
+    def first_misfit(self, points: np.ndarray, clear: np.ndarray, obstacles: np.ndarray | None = None,
+                     obstacle_radius_m: float = 0.0) -> float | None:
+        """The arc length of the first pose where the rectangle does not fit, or None when it fits
+        everywhere. The first and last `skip_m` are not checked: the chair stands where it
+        stands, and it stops short of a goal it may not face in the route's heading."""
+        poses, arcs = self.poses(np.asarray(points, dtype=float))
+        total = arcs[-1] if len(arcs) else 0.0
+        keep = (arcs >= min(self.skip_m, total)) & (arcs <= max(total - self.skip_m, 0.0))
+        poses, arcs = poses[keep], arcs[keep]
+        if not len(poses):
+            return None
+        c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
+        xy = np.stack([poses[:, 0:1] + c[:, None] * self.body_x[None, :],
+                       poses[:, 1:2] + s[:, None] * self.body_x[None, :]], axis=2).reshape(-1, 2)
+        need = self.radius + self.margin
+        approx = self._bilinear(clear, xy)
+        bad = approx < need
+        unsure = (approx < need + self.grid.cell_m) & (approx > 0.0)
+        if np.any(unsure):
+            idx = np.nonzero(unsure)[0]
+            exact = self._exact(xy[idx], obstacles, obstacle_radius_m)
+            # a cell inside a polygon reads 0 on the grid: only those stay judged by the grid
+            bad[idx] = exact < need
+        per_pose = bad.reshape(len(poses), len(self.body_x)).any(axis=1)
+        if not np.any(per_pose):
+            return None
+        return float(arcs[int(np.argmax(per_pose))])

@@ -1,0 +1,121 @@
+"""The route's grid over a map: each cell's clearance to the map (built once) and to remembered echoes.
+
+A cell's clearance is the exact distance from its centre to the nearest wall
+or polygon edge (0 inside a polygon), capped at `cap_m`: nothing the route
+does depends on clearance beyond its `prefer_m` (the cost is flat there and
+string pulling asks for at most `prefer_m`), so each surface is measured only
+on the cells within `cap_m` of it, which is what makes the grid quick to
+build (about 20 ms for the Fig. 12 hall instead of 0.3-0.7 s for every
+cell against every surface). Echo points (world frame) lower the clearance of
+the cells near them (`with_obstacles`). Pure computation, no I/O.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["ClearanceGrid", "points_in_polygon", "segment_distance"]
+
+
+def points_in_polygon(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
+    """Even-odd test of each point (rows x, y) against a polygon (rows of vertices)."""
+    x, y = points[:, 0], points[:, 1]
+    inside = np.zeros(len(points), dtype=bool)
+    n = len(polygon)
+    for i in range(n):
+        x1, y1 = polygon[i]
+        x2, y2 = polygon[(i + 1) % n]
+        crosses = (y1 > y) != (y2 > y)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            xc = x1 + (y - y1) * (x2 - x1) / (y2 - y1)
+        inside ^= crosses & (x < xc)
+    return inside
+
+
+def segment_distance(points: np.ndarray, segment: np.ndarray) -> np.ndarray:
+    """Distance of each point (rows x, y) to one segment (x1, y1, x2, y2)."""
+    a = segment[0:2]
+    ab = segment[2:4] - a
+    ap = points - a
+    den = max(float(ab @ ab), 1e-12)
+    t = np.clip(ap @ ab / den, 0.0, 1.0)
+    return np.hypot(ap[:, 0] - t * ab[0], ap[:, 1] - t * ab[1])
+
+
+class ClearanceGrid:
+    """Cells of `cell_m` over the map's extent plus `margin_m`; `clearance` (ny, nx) capped at `cap_m`."""
+
+    def __init__(self, segments: np.ndarray, polygons: list[np.ndarray], cell_m: float, cap_m: float,
+                 margin_m: float = 1.0) -> None:
+        seg = np.asarray(segments, dtype=float).reshape(-1, 4)
+        self.cell_m = cell_m
+        self.cap_m = cap_m
+        if len(seg):
+            lo = np.minimum(seg[:, 0:2], seg[:, 2:4]).min(axis=0) - margin_m
+            hi = np.maximum(seg[:, 0:2], seg[:, 2:4]).max(axis=0) + margin_m
+        else:
+            lo, hi = np.array([-10.0, -10.0]), np.array([10.0, 10.0])
+        self.origin = lo
+        self.nx = int(math.ceil((hi[0] - lo[0]) / cell_m)) + 1
+        self.ny = int(math.ceil((hi[1] - lo[1]) / cell_m)) + 1
+        self.xs = lo[0] + cell_m * np.arange(self.nx)
+        self.ys = lo[1] + cell_m * np.arange(self.ny)
+        clear = np.full((self.ny, self.nx), cap_m)
+        for row in seg:
+            win = self._window(np.minimum(row[0:2], row[2:4]) - cap_m, np.maximum(row[0:2], row[2:4]) + cap_m)
+            pts = self._centres(win)
+            d = segment_distance(pts, row).reshape(win[3] - win[2], win[1] - win[0])
+            block = clear[win[2]:win[3], win[0]:win[1]]
+            np.minimum(block, d, out=block)
+        for poly in polygons:
+            poly = np.asarray(poly, dtype=float)
+            win = self._window(poly.min(axis=0), poly.max(axis=0))
+            inside = points_in_polygon(self._centres(win), poly).reshape(win[3] - win[2], win[1] - win[0])
+            clear[win[2]:win[3], win[0]:win[1]][inside] = 0.0
+        self.clearance = clear
+        self.clearance.setflags(write=False)
+
+    def _window(self, lo: np.ndarray, hi: np.ndarray) -> tuple[int, int, int, int]:
+        """(x0, x1, y0, y1) cell index bounds (end exclusive) of the cells whose centres lie in [lo, hi]."""
+        c = self.cell_m
+        x0 = max(int(math.floor((lo[0] - self.origin[0]) / c)), 0)
+        y0 = max(int(math.floor((lo[1] - self.origin[1]) / c)), 0)
+        x1 = min(int(math.ceil((hi[0] - self.origin[0]) / c)) + 1, self.nx)
+        y1 = min(int(math.ceil((hi[1] - self.origin[1]) / c)) + 1, self.ny)
+        return x0, max(x1, x0), y0, max(y1, y0)
+
+    def _centres(self, win: tuple[int, int, int, int]) -> np.ndarray:
+        gx, gy = np.meshgrid(self.xs[win[0]:win[1]], self.ys[win[2]:win[3]])
+        return np.column_stack([gx.ravel(), gy.ravel()])
+
+    def cell_of(self, xy: np.ndarray | tuple[float, float]) -> tuple[int, int]:
+        """(ix, iy) of the cell nearest a point, clamped to the grid."""
+        ix, iy = np.rint((np.asarray(xy, dtype=float)[:2] - self.origin) / self.cell_m).astype(int)
+        return int(min(max(ix, 0), self.nx - 1)), int(min(max(iy, 0), self.ny - 1))
+
+    def centre(self, index: int) -> np.ndarray:
+        """The world point of a flat cell index."""
+        iy, ix = divmod(int(index), self.nx)
+        return np.array([self.xs[ix], self.ys[iy]])
+
+    def with_obstacles(self, obstacles: np.ndarray | None, radius_m: float) -> np.ndarray:
+        """The clearance grid with echo points (world frame, discs of `radius_m`) added."""
+        clear = self.clearance
+        if obstacles is None or not len(obstacles):
+            return clear
+        pts = np.asarray(obstacles, dtype=float).reshape(-1, 2)
+        pts = pts[np.all(np.isfinite(pts), axis=1)]
+        if not len(pts):
+            return clear
+        clear = clear.copy()
+        reach = self.cap_m + radius_m
+        for p in pts:  # each point lowers only the cells within reach of it
+            x0, x1, y0, y1 = self._window(p - reach, p + reach)
+            if x0 >= x1 or y0 >= y1:
+                continue
+            d = np.hypot((self.xs[x0:x1] - p[0])[None, :], (self.ys[y0:y1] - p[1])[:, None])
+            block = clear[y0:y1, x0:x1]
+            np.minimum(block, np.maximum(d - radius_m, 0.0), out=block)
+        return clear
