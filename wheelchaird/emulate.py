@@ -133,6 +133,7 @@ class EmulatedRun:
             "sensors": [{"name": s.name, "x": s.x, "y": s.y, "theta": s.theta} for s in chair.sensors],
             "goal": list(self.goal),
             "method": self.config.localisation.method,
+            "max_speed_m_s": self.daemon.governor.settings.max_wheel_speed_m_s,
         }
 
     def begin(self, goto: bool = True) -> None:
@@ -147,7 +148,10 @@ class EmulatedRun:
             raise ConfigError(f"{self.scenario_path}: start: refused by the daemon: {reply['error']}")
         if goto:
             reply = self.daemon.goto(*self.goal)
-            if not reply["ok"]:
+            if not reply["ok"] and str(reply["error"]).startswith("no route"):
+                # the telemetry spec: a goal that has no route ends the run at once, stopped
+                self.outcome = Outcome("stopped", self.emulator.now(), str(reply["error"]), None)
+            elif not reply["ok"]:
                 raise ConfigError(f"{self.scenario_path}: goal: refused by the daemon: {reply['error']}")
 
     def _ended(self, record: CycleRecord) -> bool:
@@ -168,6 +172,8 @@ class EmulatedRun:
     def run(self, stay: bool = False) -> Outcome:
         """Cycle to the end of the scenario (or a shutdown request: stopped); with `stay`, until the
         shutdown request only (a bench with a screen: goal after goal, whatever happens)."""
+        if self.outcome is not None and not stay:
+            return self.outcome  # ended before the first cycle (a goal with no route)
         record = self.daemon.run(until=None if stay else self._ended)
         if self.outcome is None:
             t = record.t if record is not None else self.emulator.now()

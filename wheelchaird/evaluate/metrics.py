@@ -11,6 +11,10 @@ Definitions (each a field of `RunMetrics`; None when the telemetry lacks what it
   between the same two points (where the run began and where it ended), for
   the disc inscribed in the footprint (`planner`: a lower bound, so the ratio
   is honest: 1 is perfect, never better).
+- `time_ratio`: `time_to_goal_s` over the time the shortest path takes at the
+  chair's full speed (`max_speed_m_s` of the telemetry header: the
+  governor's wheel limit); `time_budget_s` is 2.5 times that time plus 20 s
+  for the turns (the door evaluation's bound, issue 13).
 - `goal_miss_m`: how far the true (else EKF) position ended from the goal of
   the last cycle that had one: an `arrived` is the EKF's judgement, this is
   where the chair really stopped.
@@ -88,6 +92,8 @@ class RunMetrics:
     mean_nees: float | None
     compute_ms_p99: float | None
     latency_ms_p50: float | None
+    time_ratio: float | None = None
+    time_budget_s: float | None = None
     note: str = ""
     ekf_max_error_m: float | None = None
     final_error_ratio: float | None = None
@@ -243,6 +249,13 @@ def compute_metrics(
                 ratio = length / shortest
         else:
             notes.append(plan.reason)
+    time_ratio = budget = None
+    speed = trace.header.get("max_speed_m_s")
+    if shortest is not None and isinstance(speed, (int, float)) and speed > 0:
+        full_speed_s = shortest / float(speed)
+        budget = 2.5 * full_speed_s + 20.0
+        if time_to_goal is not None and full_speed_s > 0:
+            time_ratio = time_to_goal / full_speed_s
 
     goal_miss = None
     if trace.goal is not None and ok.any():
@@ -286,6 +299,8 @@ def compute_metrics(
         path_length_m=length,
         shortest_path_m=shortest,
         path_length_ratio=ratio,
+        time_ratio=time_ratio,
+        time_budget_s=budget,
         goal_miss_m=goal_miss,
         min_clearance_m=min_clearance,
         collisions=collisions,

@@ -52,7 +52,7 @@ __all__ = [
 
 REPORT_VERSION = 1
 NEES_TARGET = 3.0  # E[NEES] of a consistent 3-state filter
-ARRIVED_ONLY = frozenset({"time_to_goal_s", "path_length_m", "path_length_ratio", "goal_miss_m"})
+ARRIVED_ONLY = frozenset({"time_to_goal_s", "path_length_m", "path_length_ratio", "time_ratio", "goal_miss_m"})
 FALSE_ARRIVAL_M = 0.30  # an arrival farther than this from the goal in truth is false (issue 11)
 RATIO_TO_ODOM = 0.3  # the estimate's final error should be at most this times odometry's
 BAR_SHARE = 0.95  # ... in this share of the runs, which arrive in the same share
@@ -62,6 +62,7 @@ FIGURES: dict[str, str] = {
     "time_to_goal_s": "low",
     "path_length_m": "low",
     "path_length_ratio": "low",
+    "time_ratio": "low",
     "goal_miss_m": "low",
     "min_clearance_m": "high",
     "ekf_rmse_m": "low",
@@ -215,6 +216,7 @@ _SUMMARY_COLUMNS = [
     ("t_goal s", "median_time_to_goal_s"),
     ("ratio", "median_path_length_ratio"),
     ("ratio max", "worst_path_length_ratio"),
+    ("time x max", "worst_time_ratio"),
     ("miss m", "median_goal_miss_m"),
     ("clear min m", "worst_min_clearance_m"),
     ("EKF rmse m", "median_ekf_rmse_m"),
@@ -250,8 +252,8 @@ def format_table(report: dict[str, Any], runs: bool = False) -> str:
         rows.append(_summary_row("all", report["all"]))
     text = _table(rows)
     if runs:
-        per_run = [["scenario", "seed", "result", "t s", "miss m", "length m", "ratio", "clear m", "EKF rmse",
-                    "odom rmse", "final/odom", "max err", "NEES"]]
+        per_run = [["scenario", "seed", "result", "t s", "miss m", "length m", "ratio", "time x", "clear m",
+                    "EKF rmse", "odom rmse", "final/odom", "max err", "NEES"]]
         for r in report["runs"]:
             per_run.append(
                 [
@@ -262,6 +264,7 @@ def format_table(report: dict[str, Any], runs: bool = False) -> str:
                     _fmt(r["goal_miss_m"], 2),
                     _fmt(r["path_length_m"], 2),
                     _fmt(r["path_length_ratio"], 3),
+                    _fmt(r.get("time_ratio"), 2),
                     _fmt(r["min_clearance_m"], 3),
                     _fmt(r["ekf_rmse_m"], 3),
                     _fmt(r["odom_rmse_m"], 3),
