@@ -1,6 +1,6 @@
 """Lock-step throughput of the whole stack (daemon + emulator + bytes on the emulated wire), with a breakdown.
 
-Run: .venv/bin/python benchmarks/bench_lockstep.py [SCENARIO ...] [--repeat N] [--no-profile] [--top K] [--method ekf|pf]
+Run: .venv/bin/python benchmarks/bench_lockstep.py [SCENARIO ...] [--repeat N] [--no-profile] [--top K] [--method ekf|pf] [--against REV]
 
 Each scenario (default config/scenarios/paper-fig12.toml and bench-straight)
 is run end to end in lock-step through `wheelchaird.emulate.EmulatedRun`, the
@@ -20,6 +20,14 @@ component that called it most):
 - telemetry: the record and the JSON line written (wheelchaird.telemetry),
 - the rest (the daemon's cycle bookkeeping, links, logging).
 The profiler slows Python calls unevenly, so the split is a guide, not a measure.
+The stage times are each stage's compute time as the daemon records it
+(`stage_ms` in the telemetry): mean, p50 and p99 per cycle of the best run.
+
+`--against REV` first runs this benchmark as it is at git revision REV, from
+a temporary worktree of REV (its own code and its own copy of this file,
+--no-profile), on the same scenarios and methods, and prints the ratio of
+cycles per wall and CPU second, this tree over REV: a speed-up measured in
+the same run on the same machine.
 Figures, not asserts.
 """
 
@@ -28,14 +36,19 @@ from __future__ import annotations
 import argparse
 import cProfile
 import io
+import json
 import os
 import pstats
+import re
+import subprocess
 import sys
 import tempfile
 import time
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from wheelchaird import emulate
 from wheelchaird.config import DEFAULT_CONFIG, load_config
@@ -215,33 +228,89 @@ def main() -> None:
     parser.add_argument("--top", type=int, default=0, help="also print the K functions with the most own time")
     parser.add_argument("--method", action="append", choices=["ekf", "pf"], dest="methods",
                         help="[localisation] method to run (repeatable; default: ekf and pf side by side)")
+    parser.add_argument("--against", default=None, metavar="REV",
+                        help="first run this benchmark at git revision REV and print the ratio")
     args = parser.parse_args()
     args.methods = args.methods or ["ekf", "pf"]
     configure_logging("error", sys.stderr)
     print(f"load average at start {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
+    args.scenarios = [Path(s).resolve() for s in args.scenarios]
+    base = against(args.against, args) if args.against else {}
     with tempfile.TemporaryDirectory(prefix="bench-lockstep-") as name:
         for scenario in args.scenarios:
-            measure(scenario, Path(name), args)
+            for method in args.methods:
+                rate = measure_method(scenario, Path(name), args, method)
+                key = f"{scenario.stem} {method}"
+                old = base.get(key) or base.get(scenario.stem)
+                if old is not None:
+                    print(f"  against {args.against}: {old[0]:.0f} -> {rate[0]:.0f} cycles per wall second "
+                          f"({rate[0] / old[0]:.2f}x), {old[1]:.0f} -> {rate[1]:.0f} per CPU second ({rate[1] / old[1]:.2f}x)")
     print(f"load average at end {os.getloadavg()[0]:.2f}")
 
 
-def measure(scenario: Path, tmp: Path, args: argparse.Namespace) -> None:
-    """The best of `args.repeat` timed runs of one scenario, then (unless --no-profile) its breakdown."""
-    for method in args.methods:
-        measure_method(scenario, tmp, args, method)
+_RATE = re.compile(r"^(\S+(?: (?:ekf|pf))?)\s+\S+\s+\d+ cycles .*?:\s+(\d+) cycles per wall second \(\s*(\d+) per CPU second\)")
 
 
-def measure_method(scenario: Path, tmp: Path, args: argparse.Namespace, method: str) -> None:
-    """measure() for one [localisation] method."""
+def against(rev: str, args: argparse.Namespace) -> dict[str, tuple[float, float]]:
+    """Cycles per (wall, CPU) second of each scenario and method, from this benchmark as it is at `rev`."""
+    with tempfile.TemporaryDirectory(prefix="bench-lockstep-base-") as tmp:
+        tree = Path(tmp) / "tree"
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", "-q", str(tree), rev], check=True)
+        try:
+            short = subprocess.run(["git", "-C", str(tree), "rev-parse", "--short", "HEAD"],
+                                   capture_output=True, text=True).stdout.strip()
+            cmd = [sys.executable, str(tree / "benchmarks" / "bench_lockstep.py"), *map(str, args.scenarios),
+                   "--repeat", str(args.repeat), "--no-profile"]
+            for method in args.methods:
+                cmd += ["--method", method]
+            print(f"--- {rev} ({short}), from a worktree of it:")
+            out = subprocess.run(cmd, cwd=tree, env={**os.environ, "PYTHONPATH": str(tree)},
+                                 capture_output=True, text=True)
+            print(out.stdout.rstrip())
+            if out.returncode:
+                print(out.stderr.rstrip()[-2000:])
+        finally:
+            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tree)], check=False)
+    print("--- this tree:")
+    rates = {}
+    for line in out.stdout.splitlines():
+        m = _RATE.match(line)
+        if m:
+            rates[m.group(1)] = (float(m.group(2)), float(m.group(3)))
+    return rates
+
+
+def stage_times(telemetry: Path) -> str:
+    """Mean, p50 and p99 (ms) of each stage over a run's cycles, from `stage_ms` in its records."""
+    per: dict[str, list[float]] = defaultdict(list)
+    with telemetry.open() as fh:
+        for line in fh:
+            rec = json.loads(line)
+            for name, ms in (rec.get("stage_ms") or {}).items():
+                per[name].append(float(ms))
+    if not per:
+        return "  stage times: none in the telemetry (no stage_ms)"
+    rows = [f"  stage times (ms a cycle, stage_ms of the best run's {len(next(iter(per.values())))} cycles):"]
+    for name, values in per.items():
+        a = np.asarray(values)
+        rows.append(f"    {name:9s} mean {a.mean():7.3f}  p50 {np.percentile(a, 50):7.3f}  p99 {np.percentile(a, 99):7.3f}")
+    return "\n".join(rows)
+
+
+def measure_method(scenario: Path, tmp: Path, args: argparse.Namespace, method: str) -> tuple[float, float]:
+    """The best of `args.repeat` timed runs of one scenario with one [localisation] method, its stage
+    times, then (unless --no-profile) its breakdown; (cycles per wall second, per CPU second) of the best."""
     best: tuple[float, float, int, float, str] | None = None
     walls = []
     compute: list[float] = []
+    stages = ""
     for _ in range(max(1, args.repeat)):
         result = one_run(scenario, tmp, method)
         walls.append(result[0])
         compute.extend(COMPUTE_MS)
         if best is None or result[0] < best[0]:
             best = result
+            stages = stage_times(tmp / f"{scenario.stem}.jsonl")
     assert best is not None
     wall, cpu, cycles, emulated_s, outcome = best
     ordered = sorted(compute)
@@ -254,13 +323,15 @@ def measure_method(scenario: Path, tmp: Path, args: argparse.Namespace, method: 
     )
     print(f"  cycle compute_ms (sense to govern, every cycle of the {len(walls)} runs): p50 {p50:.2f} ms, "
           f"p99 {p99:.2f} ms, max {ordered[-1]:.2f} ms")
+    print(stages)
+    rate = (cycles / wall, cycles / cpu)
     with EmulatorStopwatch() as watch:
         s_wall, _, s_cycles, _, _ = one_run(scenario, tmp, method)
     per = 1e3 / max(s_cycles, 1)
     print(f"  split (no profiler, one run): emulator and its ports {watch.seconds * per:.3f} ms a cycle, "
           f"the daemon's own work {(s_wall - watch.seconds) * per:.3f} ms a cycle")
     if args.no_profile:
-        return
+        return rate
     profiler = cProfile.Profile()
     profiler.enable()
     p_wall, _, p_cycles, _, _ = one_run(scenario, tmp, method)
@@ -275,6 +346,7 @@ def measure_method(scenario: Path, tmp: Path, args: argparse.Namespace, method: 
         out = io.StringIO()
         pstats.Stats(profiler, stream=out).sort_stats("tottime").print_stats(args.top)
         print(out.getvalue())
+    return rate
 
 
 if __name__ == "__main__":

@@ -48,7 +48,7 @@ from wheelchaird.route_doors import Gate, find_doors, shape
 from wheelchaird.route_field import CostFields
 from wheelchaird.route_field import Field as CostField
 from wheelchaird.route_fit import FootprintCheck
-from wheelchaird.route_grid import ClearanceGrid
+from wheelchaird.route_grid import ClearanceGrid, finite_points
 
 __all__ = ["RouteSettings", "Route", "RoutePlanner", "RouteFollower"]
 
@@ -162,11 +162,8 @@ class RoutePlanner:
 
     def _obstacles(self, obstacles: np.ndarray | None) -> np.ndarray | None:
         """Echo points snapped to half a cell (so one cost grid serves the cycles that heard the same)."""
-        if obstacles is None or not len(obstacles):
-            return None
-        pts = np.asarray(obstacles, dtype=float).reshape(-1, 2)
-        pts = pts[np.all(np.isfinite(pts), axis=1)]
-        if not len(pts):
+        pts = finite_points(obstacles)
+        if pts is None:
             return None
         q = self.settings.cell_m / 2.0
         return np.unique(np.rint(pts / q), axis=0) * q

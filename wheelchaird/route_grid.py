@@ -16,7 +16,16 @@ import math
 
 import numpy as np
 
-__all__ = ["ClearanceGrid", "points_in_polygon", "segment_distance"]
+__all__ = ["ClearanceGrid", "finite_points", "points_in_polygon", "segment_distance"]
+
+
+def finite_points(points: np.ndarray | None) -> np.ndarray | None:
+    """The finite rows (x, y) of a point array, or None when there are none."""
+    if points is None or not len(points):
+        return None
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    return pts if len(pts) else None
 
 
 def points_in_polygon(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
@@ -95,21 +104,12 @@ class ClearanceGrid:
         ix, iy = np.rint((np.asarray(xy, dtype=float)[:2] - self.origin) / self.cell_m).astype(int)
         return int(min(max(ix, 0), self.nx - 1)), int(min(max(iy, 0), self.ny - 1))
 
-    def centre(self, index: int) -> np.ndarray:
-        """The world point of a flat cell index."""
-        iy, ix = divmod(int(index), self.nx)
-        return np.array([self.xs[ix], self.ys[iy]])
-
     def with_obstacles(self, obstacles: np.ndarray | None, radius_m: float) -> np.ndarray:
         """The clearance grid with echo points (world frame, discs of `radius_m`) added."""
-        clear = self.clearance
-        if obstacles is None or not len(obstacles):
-            return clear
-        pts = np.asarray(obstacles, dtype=float).reshape(-1, 2)
-        pts = pts[np.all(np.isfinite(pts), axis=1)]
-        if not len(pts):
-            return clear
-        clear = clear.copy()
+        pts = finite_points(obstacles)
+        if pts is None:
+            return self.clearance
+        clear = self.clearance.copy()
         reach = self.cap_m + radius_m
         for p in pts:  # each point lowers only the cells within reach of it
             x0, x1, y0, y1 = self._window(p - reach, p + reach)

@@ -3,16 +3,14 @@
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 
 import pytest
 
 from tests.system.harness import MAPS, SCENARIOS, config, cycles, start
-from wheelchaird.evaluate.runner import Job, run_job
-from wheelchaird.evaluate.runner import scenario_with_seed
-from wheelchaird.telemetry import TelemetryWriter
 from wheelchaird.emulate import EmulatedRun
+from wheelchaird.evaluate.runner import Job, run_job
+from wheelchaird.telemetry import TelemetryWriter
 
 DOORS = SCENARIOS / "doors"
 # Tuned on the 0.9 m door's western starts with seeds 1-3; these are held out (other seeds,
@@ -54,21 +52,26 @@ def test_the_door_family_over_many_seeds(tmp_path: Path) -> None:
     assert passed >= 0.95 * len(runs), [(m.scenario, m.seed, m.result, m.time_to_goal_s) for m in runs if not _passes(m)]
 
 
+def _across(tmp_path: Path, name: str, map_path: Path, time_limit: float, extra: str = "") -> Path:
+    """A scenario from the west room to the east one of a two-room map."""
+    scenario = tmp_path / f"{name}.toml"
+    scenario.write_text(f"""
+name = "{name}"
+map = "{map_path}"
+start = {{ x = -2.5, y = 0.0, theta = 0.0 }}
+goal = {{ x = 2.0, y = 0.0 }}
+time_limit = {time_limit}
+seed = 5
+{extra}""")
+    return scenario
+
+
 def _closed_rooms(tmp_path: Path) -> Path:
     """The two rooms with the door walled up, the goal in the other room."""
     text = (MAPS / "two-rooms.toml").read_text().replace("[[0.0, 0.45], [0.0, 2.0]]", "[[0.0, -0.45], [0.0, 2.0]]")
     closed = tmp_path / "closed.toml"
     closed.write_text(text)
-    scenario = tmp_path / "no-route.toml"
-    scenario.write_text(f"""
-name = "no-route"
-map = "{closed}"
-start = {{ x = -2.5, y = 0.0, theta = 0.0 }}
-goal = {{ x = 2.0, y = 0.0 }}
-time_limit = 3600.0
-seed = 5
-""")
-    return scenario
+    return _across(tmp_path, "no-route", closed, 3600.0)
 
 
 def test_a_goal_the_map_cannot_reach_is_refused_and_ends_the_run_stopped(tmp_path: Path) -> None:
@@ -95,15 +98,7 @@ def test_a_goal_the_map_cannot_reach_is_refused_and_ends_the_run_stopped(tmp_pat
 
 def test_a_route_the_sonars_find_blocked_is_retried_then_the_chair_stops_with_no_route(tmp_path: Path) -> None:
     # an unmapped cabinet stands in the door: the map's route goes through, the sonars hear it
-    scenario = tmp_path / "blocked.toml"
-    scenario.write_text(f"""
-name = "blocked-door"
-map = "{MAPS / 'two-rooms.toml'}"
-start = {{ x = -2.5, y = 0.0, theta = 0.0 }}
-goal = {{ x = 2.0, y = 0.0 }}
-time_limit = 600.0
-seed = 5
-[[unmapped]]
+    scenario = _across(tmp_path, "blocked-door", MAPS / "two-rooms.toml", 600.0, """[[unmapped]]
 name = "cabinet"
 polygon = [[0.05, -0.6], [0.6, -0.6], [0.6, 0.6], [0.05, 0.6]]
 """)
@@ -124,6 +119,5 @@ polygon = [[0.05, -0.6], [0.6, -0.6], [0.6, 0.6], [0.05, 0.6]]
         assert status["mode"] == "stopped" and str(status.get("reason", "")).startswith("no route")
         assert records[-1].cmd == [0.0, 0.0]
         assert stopped.t > 20.0, stopped.t  # it tried for the retry time first
-        print(stopped.t, stopped.reason)
     finally:
         run.finish()
