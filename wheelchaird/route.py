@@ -151,6 +151,7 @@ class RoutePlanner:
         self.map_clearance = self.grid.clearance
         self.fields = CostFields(self.nx, self.ny)
         self._iy, self._ix = np.divmod(np.arange(self.nx * self.ny), self.nx)
+        self._static_factor: np.ndarray | None = None
         self.footprint = footprint
         self.fit = FootprintCheck(footprint, self.grid, seg)
         self.doors = find_doors(seg, footprint.width, s.door_max_m) if s.doors else []
@@ -181,6 +182,16 @@ class RoutePlanner:
         # a diagonal of one of them: such cells are never entered.
         return np.where(clear <= s.cell_m * math.sqrt(0.5), np.inf, factor)
 
+    def _factor_near(self, clear: np.ndarray, obs: np.ndarray) -> np.ndarray:
+        """`_factor(clear)` for a grid that differs from the map's only within reach of `obs`."""
+        if self._static_factor is None:
+            self._static_factor = self._factor(self.map_clearance)
+        factor = self._static_factor.copy()
+        reach = self.grid.cap_m + self.settings.obstacle_radius_m
+        x0, x1, y0, y1 = self.grid.window(obs.min(axis=0) - reach, obs.max(axis=0) + reach)
+        factor[y0:y1, x0:x1] = self._factor(clear[y0:y1, x0:x1])
+        return factor
+
     def _field(self, goal_i: int, obs: np.ndarray | None, clear: np.ndarray) -> CostField:
         key = b"" if obs is None else obs.tobytes()
         return self.fields.field((key,), goal_i, lambda: self._factor(clear))
@@ -210,9 +221,10 @@ class RoutePlanner:
                      static: CostField) -> CostField:
         """The field with the echoes, searched only where the cheapest way from the start can lie.
 
-        Echoes only raise costs, so the map's field `static` is a lower bound of the cost to go,
-        and a step costs at least its length: a cell u is on a way of cost <= U only if
-        static(u) + |start - u| <= U, and a search limited to those cells and to cost U finds
+        Echoes only raise costs, so the map's field `static` is a lower bound of the cost to go:
+        when they leave the map's route from the start as dear as it was, it is still the
+        cheapest and nothing is searched. Otherwise, as a step costs at least its length, a
+        cell u is on a way of cost <= U only if static(u) + |start - u| <= U, and a search limited to those cells and to cost U finds
         the cheapest way whenever its cost is <= U. U: a small detour first, then what the map's
         route costs among the echoes (a way that exists) or, when the echoes block it, a wide
         guess, then the whole grid. Exact in every case; the field is kept for this start only."""
@@ -220,13 +232,15 @@ class RoutePlanner:
         hit = self.fields.cached(key, goal_i)
         if hit is not None:
             return hit
-        factor = self._factor(clear)
+        factor = self._factor_near(clear, obs)
         flat = factor.ravel()
         cells = static.path(start_i)
         assert cells is not None
         steps = np.hypot(*np.diff(np.column_stack(np.divmod(np.asarray(cells), self.nx)), axis=0).T)
         known = float((steps * flat[np.asarray(cells[1:], dtype=int)]).sum()) if len(cells) > 1 else 0.0
         c0 = float(static.cost[start_i])
+        if known <= c0 * (1.0 + 1e-9) + 1e-9:
+            return static  # the echoes leave the map's route as dear as ever: still the cheapest
         sy, sx = divmod(start_i, self.nx)
         reach = static.cost + np.hypot(self._ix - sx, self._iy - sy)
         # a small detour first; then what the map's route costs now (a way that exists), or a
@@ -235,7 +249,7 @@ class RoutePlanner:
         field = None
         for bound in bounds:
             limit = bound * (1.0 + 1e-9) + 1e-9
-            field = self.fields.search(np.where(reach <= limit, flat, np.inf), goal_i, limit)
+            field = self.fields.search(flat, goal_i, limit, within=reach <= limit)
             if field.reachable(start_i):
                 break
         if field is None or not field.reachable(start_i):

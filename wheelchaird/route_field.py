@@ -99,12 +99,34 @@ class CostFields:
         while len(self._cache) > self._keep:
             self._cache.popitem(last=False)
 
-    def search(self, factor: np.ndarray, goal: int, limit: float = np.inf) -> Field:
+    def search(self, factor: np.ndarray, goal: int, limit: float = np.inf, within: np.ndarray | None = None) -> Field:
         """One Dijkstra from the goal over the cost factors (ny, nx), to cost `limit` at most
-        (cells beyond it read `inf`)."""
+        (cells beyond it read `inf`); `within` (flat bool): search only those cells (the graph
+        is cut down to them first, so a small region costs little)."""
         flat = np.ascontiguousarray(factor, dtype=float).ravel()
-        weights = self._steps * flat[self._rows]
-        graph = csr_matrix((weights, self._indices, self._indptr), shape=(len(flat), len(flat)))
-        cost, pred = dijkstra(graph, directed=True, indices=int(goal), return_predecessors=True, limit=limit)
         self.searches += 1
+        if within is None or not within[int(goal)]:
+            weights = self._steps * flat[self._rows]
+            graph = csr_matrix((weights, self._indices, self._indptr), shape=(len(flat), len(flat)))
+            cost, pred = dijkstra(graph, directed=True, indices=int(goal), return_predecessors=True, limit=limit)
+            return Field(int(goal), cost, pred)
+        cells = np.flatnonzero(within)
+        local = np.full(len(flat), -1, dtype=np.int64)
+        local[cells] = np.arange(len(cells))
+        counts = self._indptr[cells + 1] - self._indptr[cells]
+        offsets = np.repeat(self._indptr[cells] - np.concatenate([[0], np.cumsum(counts)[:-1]]), counts)
+        entries = offsets + np.arange(int(counts.sum()))
+        cols = local[self._indices[entries]]
+        keep = cols >= 0
+        entries, cols = entries[keep], cols[keep]
+        row_of = np.repeat(np.arange(len(cells)), counts)[keep]
+        indptr = np.concatenate([[0], np.cumsum(np.bincount(row_of, minlength=len(cells)))])
+        weights = self._steps[entries] * flat[self._rows[entries]]
+        graph = csr_matrix((weights, cols.astype(np.int32), indptr.astype(np.int32)), shape=(len(cells), len(cells)))
+        sub_cost, sub_pred = dijkstra(graph, directed=True, indices=int(local[int(goal)]), return_predecessors=True,
+                                      limit=limit)
+        cost = np.full(len(flat), np.inf)
+        cost[cells] = sub_cost
+        pred = np.full(len(flat), -9999, dtype=np.int64)
+        pred[cells] = np.where(sub_pred >= 0, cells[np.maximum(sub_pred, 0)], -9999)
         return Field(int(goal), cost, pred)

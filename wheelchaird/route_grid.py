@@ -73,20 +73,20 @@ class ClearanceGrid:
         self.ys = lo[1] + cell_m * np.arange(self.ny)
         clear = np.full((self.ny, self.nx), cap_m)
         for row in seg:
-            win = self._window(np.minimum(row[0:2], row[2:4]) - cap_m, np.maximum(row[0:2], row[2:4]) + cap_m)
+            win = self.window(np.minimum(row[0:2], row[2:4]) - cap_m, np.maximum(row[0:2], row[2:4]) + cap_m)
             pts = self._centres(win)
             d = segment_distance(pts, row).reshape(win[3] - win[2], win[1] - win[0])
             block = clear[win[2]:win[3], win[0]:win[1]]
             np.minimum(block, d, out=block)
         for poly in polygons:
             poly = np.asarray(poly, dtype=float)
-            win = self._window(poly.min(axis=0), poly.max(axis=0))
+            win = self.window(poly.min(axis=0), poly.max(axis=0))
             inside = points_in_polygon(self._centres(win), poly).reshape(win[3] - win[2], win[1] - win[0])
             clear[win[2]:win[3], win[0]:win[1]][inside] = 0.0
         self.clearance = clear
         self.clearance.setflags(write=False)
 
-    def _window(self, lo: np.ndarray, hi: np.ndarray) -> tuple[int, int, int, int]:
+    def window(self, lo: np.ndarray, hi: np.ndarray) -> tuple[int, int, int, int]:
         """(x0, x1, y0, y1) cell index bounds (end exclusive) of the cells whose centres lie in [lo, hi]."""
         c = self.cell_m
         x0 = max(int(math.floor((lo[0] - self.origin[0]) / c)), 0)
@@ -112,7 +112,7 @@ class ClearanceGrid:
         clear = self.clearance.copy()
         reach = self.cap_m + radius_m
         for p in pts:  # each point lowers only the cells within reach of it
-            x0, x1, y0, y1 = self._window(p - reach, p + reach)
+            x0, x1, y0, y1 = self.window(p - reach, p + reach)
             if x0 >= x1 or y0 >= y1:
                 continue
             d = np.hypot((self.xs[x0:x1] - p[0])[None, :], (self.ys[y0:y1] - p[1])[:, None])

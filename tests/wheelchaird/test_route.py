@@ -290,3 +290,15 @@ def test_a_route_blocked_by_echoes_is_retried_then_no_route() -> None:
     follower._age = 99
     follower.steer((1.0, 3.0, 0.0), goal, None, t_s=121.0)
     assert follower.blocked_since is None and follower.no_route(200.0) is None
+
+
+def test_echoes_that_leave_the_maps_route_alone_cost_no_search() -> None:
+    planner = RoutePlanner(_segments(DOOR_WALLS), [])
+    planner.plan((1.0, 1.0), (7.0, 5.0))
+    searches = planner.fields.searches
+    far = np.array([[1.0, 5.5], [1.1, 5.5]])  # in the far corner, metres from the route
+    assert planner.plan((1.0, 1.0), (7.0, 5.0), far) is not None
+    assert planner.fields.searches == searches
+    near = np.array([[2.5, 2.0], [2.6, 2.0]])  # beside the route: it must be searched round
+    planner.plan((1.0, 1.0), (7.0, 5.0), near)
+    assert planner.fields.searches == searches + 1
