@@ -46,8 +46,8 @@ class FootprintCheck:
 
     def poses(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(poses (n, 3) along the route and at its turns, the arc length of each)."""
-        rows = []
-        arcs = []
+        rows: list[np.ndarray] = []
+        arcs: list[np.ndarray] = []
         s0 = 0.0
         heading_prev = None
         for a, b in zip(points[:-1], points[1:]):
@@ -59,19 +59,20 @@ class FootprintCheck:
             if heading_prev is not None:
                 turn = float(_wrap(h - heading_prev))
                 k = int(abs(turn) // self.turn_step) + 1
-                for f in np.linspace(0.0, 1.0, k + 1)[1:-1]:
-                    rows.append((a[0], a[1], heading_prev + f * turn))
-                    arcs.append(s0)
+                f = np.linspace(0.0, 1.0, k + 1)[1:-1]
+                rows.append(np.column_stack([np.full(len(f), a[0]), np.full(len(f), a[1]), heading_prev + f * turn]))
+                arcs.append(np.full(len(f), s0))
             t = np.arange(0.0, length, self.step_m)
-            for v in t:
-                rows.append((a[0] + d[0] * v / length, a[1] + d[1] * v / length, h))
-                arcs.append(s0 + v)
+            rows.append(np.column_stack([a[0] + d[0] * t / length, a[1] + d[1] * t / length, np.full(len(t), h)]))
+            arcs.append(s0 + t)
             s0 += length
             heading_prev = h
         if heading_prev is not None:
-            rows.append((points[-1][0], points[-1][1], heading_prev))
-            arcs.append(s0)
-        return np.asarray(rows, dtype=float).reshape(-1, 3), np.asarray(arcs, dtype=float)
+            rows.append(np.array([[points[-1][0], points[-1][1], heading_prev]]))
+            arcs.append(np.array([s0]))
+        if not rows:
+            return np.zeros((0, 3)), np.zeros(0)
+        return np.concatenate(rows), np.concatenate(arcs)
 
     def _bilinear(self, clear: np.ndarray, xy: np.ndarray) -> np.ndarray:
         g = self.grid

@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 __all__ = ["ClearanceGrid", "finite_points", "points_in_polygon", "segment_distance"]
 
@@ -111,11 +112,12 @@ class ClearanceGrid:
             return self.clearance
         clear = self.clearance.copy()
         reach = self.cap_m + radius_m
-        for p in pts:  # each point lowers only the cells within reach of it
-            x0, x1, y0, y1 = self.window(p - reach, p + reach)
-            if x0 >= x1 or y0 >= y1:
-                continue
-            d = np.hypot((self.xs[x0:x1] - p[0])[None, :], (self.ys[y0:y1] - p[1])[:, None])
-            block = clear[y0:y1, x0:x1]
-            np.minimum(block, np.maximum(d - radius_m, 0.0), out=block)
+        x0, x1, y0, y1 = self.window(pts.min(axis=0) - reach, pts.max(axis=0) + reach)
+        if x0 >= x1 or y0 >= y1:
+            return clear
+        gx, gy = np.meshgrid(self.xs[x0:x1], self.ys[y0:y1])
+        # the nearest echo of every cell in the points' reach (a k-d tree: compiled, no loop)
+        d, _ = cKDTree(pts).query(np.column_stack([gx.ravel(), gy.ravel()]), distance_upper_bound=reach)
+        block = clear[y0:y1, x0:x1]
+        np.minimum(block, np.maximum(d.reshape(block.shape) - radius_m, 0.0), out=block)
         return clear
