@@ -197,7 +197,7 @@ class Daemon:
         self.planner = RoutePlanner(self.building.segments(), polygons, config.route,
                                     footprint=Footprint(fp.length, fp.width, fp.axle_to_back))
         if config.route.enabled:
-            self.router = RouteFollower(self.planner)
+            self.router = RouteFollower(self.planner, config.fuzzy.goal_tolerance_m + 0.05)
         self.modes = ModeMachine(HysteresisSwitch(config.switch.low_m, config.switch.high_m))
         f = config.faults
         self.monitor = FaultMonitor(

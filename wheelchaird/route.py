@@ -72,10 +72,14 @@ class RouteSettings(BaseModel):
     replan_every: int = Field(5, ge=1, description="plan again every this many cycles (with the remembered echoes)")
     doors: bool = Field(True, description="enter a passage narrow for the chair on its axis")
     door_max_m: float = Field(1.2, gt=0.0, description="a gap at most this wide (and at least the chair's width) is a door, m")
-    approach_m: float = Field(1.5, gt=0.0, description="the approach point on a door's axis, this far before it, m")
+    approach_m: float = Field(2.0, gt=0.0, description="the approach point on a door's axis, this far before it, m")
     exit_m: float = Field(1.0, gt=0.0, description="the route leaves a door's axis this far past it, m")
-    align_rad: float = Field(0.2, gt=0.0, description="at a gate, a heading error above this is turned on the spot, rad")
-    gate_radius_m: float = Field(0.3, gt=0.0, description="the chair is at a gate within this of its point, m")
+    align_rad: float = Field(0.1, gt=0.0, description="at a gate, a heading error above this is turned on the spot, rad")
+    gate_radius_m: float = Field(0.15, gt=0.0, description="the chair is at a gate within this of its point, m")
+    door_lookahead_m: float = Field(
+        0.6, gt=0.0, description="on a door's axis the seeker steers at the axis point this far ahead, m")
+    door_seek_d_m: float = Field(
+        0.6, gt=0.0, description="on a door's axis the seeker is told the goal is at most this far (its middle speed), m")
     no_route_s: float = Field(
         30.0, gt=0.0, description="a route blocked by what the sonars heard is retried this long, then the chair stops, s")
     obstacle_radius_m: float = Field(0.05, ge=0.0, description="a remembered echo point is a disc this big, m")
@@ -343,8 +347,11 @@ class RouteFollower:
     the chair on the spot onto the door's axis (distance 0 to the seeker: its rule base
     turns on the spot there), then follows the axis through."""
 
-    def __init__(self, planner: RoutePlanner) -> None:
+    def __init__(self, planner: RoutePlanner, seek_floor_m: float = 0.3) -> None:
         self.planner = planner
+        # the least distance handed to the seeker on the way to a gate: above its goal
+        # tolerance, or it would call the gate the goal and stop short of it
+        self.seek_floor_m = seek_floor_m
         self.settings = planner.settings
         self.route: Route | None = None
         self.goal: tuple[float, float] | None = None
@@ -427,7 +434,33 @@ class RouteFollower:
             else:
                 stop_at = gate_s
         carrot, remaining, _ = route.carrot(here, s.lookahead_m, stop_at)
-        return min(remaining, to_gate), _bearing(carrot, x, y, theta)
+        seek_d = min(remaining, max(to_gate, self.seek_floor_m))
+        if pending is None or to_gate == math.inf:
+            on_axis = self._door_carrot(route, here)
+            if on_axis is not None:
+                # on the axis at the seeker's middle speed: more periods to straighten in
+                carrot = on_axis
+                seek_d = min(seek_d, s.door_seek_d_m)
+        return seek_d, _bearing(carrot, x, y, theta)
+
+    def _door_carrot(self, route: Route, here: np.ndarray) -> np.ndarray | None:
+        """Between a door's approach point and its far side, the point on the door's axis
+        `door_lookahead_m` ahead of the chair (a short pursuit of the axis line itself, so a chair
+        that came to the gate off the axis is brought onto it before the jambs); None elsewhere."""
+        s = self.settings
+        for door in self.planner.doors:
+            mid = door.middle
+            s_mid, off = route._project(mid)
+            if off > 0.05:
+                continue  # the route does not go through this door
+            rel = here - mid
+            n = door.normal
+            travel = n if float((route.at(s_mid + 0.1) - route.at(s_mid - 0.1)) @ n) > 0.0 else -n  # the route's way
+            a = float(rel @ travel)  # negative before the door
+            lateral = abs(float(rel @ np.array([-n[1], n[0]])))
+            if -(s.approach_m + s.gate_radius_m) <= a <= 0.6 * s.exit_m and lateral <= s.approach_m / 2.0:
+                return mid + travel * (a + s.door_lookahead_m)
+        return None
 
 
 def _bearing(point: np.ndarray, x: float, y: float, theta: float) -> float:

@@ -19,7 +19,9 @@ QUICK = [("door085-corner-away-ne", 2001), ("door085-along-partition-s", 2002), 
 
 
 def _door_run(tmp_path: Path, name: str, seed: int):
-    job = Job(DOORS / f"{name}.toml", name, seed, tmp_path / "telemetry" / f"{name}-{seed}.jsonl")
+    # with the particle filter, the default estimator (the lead's decision of 07:43); the EKF's
+    # door figures are in docs/results.md, not a pass criterion here
+    job = Job(DOORS / f"{name}.toml", name, seed, tmp_path / "telemetry" / f"{name}-{seed}.jsonl", method="pf")
     return run_job(job)
 
 

@@ -260,9 +260,10 @@ def test_the_follower_turns_onto_the_axis_at_the_gate_then_follows_it() -> None:
     at_gate = (float(gate.point[0]) + 0.05, float(gate.point[1]) - 0.1, math.pi / 2)
     d, phi = follower.steer(at_gate, goal)  # type: ignore[misc]
     assert follower.aligning and d == 0.0 and phi < -1.0
-    # turned onto the axis: no more turning, the carrot ahead on the axis
-    d, phi = follower.steer((at_gate[0], at_gate[1], 0.05), goal)  # type: ignore[misc]
-    assert not follower.aligning and abs(phi) < 0.3 and d > 3.0
+    # turned towards the axis point ahead: no more turning; on the axis at the middle speed
+    facing = math.atan2(0.1, follower.settings.door_lookahead_m - 0.05)
+    d, phi = follower.steer((at_gate[0], at_gate[1], facing), goal)  # type: ignore[misc]
+    assert not follower.aligning and abs(phi) < 0.05 and d == follower.settings.door_seek_d_m
     follower._age = 99  # a re-plan from the same place keeps the door turned
     follower.steer((at_gate[0] + 0.3, at_gate[1], 0.05), goal)
     assert not follower.aligning and follower.route is not None and not follower.route.gates
@@ -302,3 +303,18 @@ def test_echoes_that_leave_the_maps_route_alone_cost_no_search() -> None:
     near = np.array([[2.5, 2.0], [2.6, 2.0]])  # beside the route: it must be searched round
     planner.plan((1.0, 1.0), (7.0, 5.0), near)
     assert planner.fields.searches == searches + 1
+
+
+def test_on_the_doors_axis_the_carrot_brings_an_offset_chair_back_onto_it() -> None:
+    follower = RouteFollower(RoutePlanner(_segments(DOOR_WALLS), []))
+    goal = (7.0, 5.2)
+    follower.steer((1.0, 0.8, 0.0), goal)
+    gate = follower.route.gates[0]  # type: ignore[union-attr]
+    follower._turned.add(gate.door.key)
+    # 1 m before the door, 0.15 m off its axis, facing along it: steer back towards the axis
+    # (short pursuit, 0.6 m ahead: about 14 degrees), not 1 m ahead along the polyline
+    d, phi = follower.steer((3.0, 2.85, 0.0), goal)  # type: ignore[misc]
+    assert phi == pytest.approx(math.atan2(0.15, follower.settings.door_lookahead_m), abs=1e-6)
+    # past the middle, on the far side: still along the axis, forward (the way the route goes)
+    d, phi = follower.steer((4.3, 3.05, 0.0), goal)  # type: ignore[misc]
+    assert -0.2 < phi < 0.0
