@@ -76,6 +76,8 @@ class RouteSettings(BaseModel):
     exit_m: float = Field(1.0, gt=0.0, description="the route leaves a door's axis this far past it, m")
     align_rad: float = Field(0.1, gt=0.0, description="at a gate, a heading error above this is turned on the spot, rad")
     gate_radius_m: float = Field(0.15, gt=0.0, description="the chair is at a gate within this of its point, m")
+    on_axis_m: float = Field(
+        0.3, gt=0.0, description="a chair starting this near a door's axis, too near the door to turn, goes on through, m")
     door_lookahead_m: float = Field(
         0.6, gt=0.0, description="on a door's axis the seeker steers at the axis point this far ahead, m")
     door_seek_d_m: float = Field(
@@ -284,7 +286,7 @@ class RoutePlanner:
         r = self.settings.obstacle_radius_m
         if self.doors:
             shaped, gates = shape(plain, self.doors, self.settings.approach_m, self.settings.exit_m,
-                                  self.settings.gate_radius_m, self._turn_room_m, entered)
+                                  self.settings.on_axis_m, self._turn_room_m, entered)
             if len(shaped) != len(plain) or gates:
                 misfit = self.fit.first_misfit(shaped, clear, obs, r)
                 if misfit is None:

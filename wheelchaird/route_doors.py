@@ -162,15 +162,16 @@ def shape(points: np.ndarray, doors: list[Door], approach_m: float, exit_m: floa
         if through:
             approach = pts[0]
         elif before is None:
-            # the route starts near the door: a chair already near the axis and with room to
-            # turn there (its swept corners) turns where it stands; any other goes out to the
-            # approach point first
+            # the route starts near the door: near the axis and too close to the door to turn
+            # there, it goes on through; otherwise it goes to the axis where it is (or, too close
+            # to turn there, `turn_room_m` out) and turns onto it there
             along = float((pts[0] - mid) @ n)
-            foot = mid + min(along, 0.0) * n
-            if float(np.hypot(*(pts[0] - foot))) <= on_axis_m:
-                # near the axis: turn onto it here if there is room, else go on through
-                approach = foot if along <= -turn_room_m and np.hypot(*(pts[0] - foot)) > 0.05 else pts[0]
-                through = along > -turn_room_m
+            foot = mid + min(along, -turn_room_m) * n
+            near_axis = abs(float((pts[0] - mid) @ np.array([-n[1], n[0]]))) <= on_axis_m
+            if near_axis and along > -turn_room_m:
+                approach = pts[0]  # turn onto the axis where it stands, as far as the governor lets it
+            else:
+                approach = foot if np.hypot(*(pts[0] - foot)) > 0.05 else pts[0]
         if before is not None and np.hypot(*(head[1][0] - approach)) < 0.2:
             head = head[:1]  # the route met the circle next to the approach point
         tail = [after[0][None, :], pts[after[1]:]] if after is not None else [pts[-1:]]
