@@ -829,7 +829,7 @@ class Daemon:
             result, sensed.ranges, points, plan.seek_phi_rad, loc.sure, seen.explained, sensed.fired
         )
         if escaped and self.router is not None:
-            self.router.reset()
+            self.router.replan()
         # an unsure chair standing still turns on the spot to hear more walls (never when suspect)
         unsure = loc.pose is not None and not loc.sure and not self.localiser.suspect
         dt_s = sensed.step.dt_s if sensed.step is not None else 0.0

@@ -373,6 +373,12 @@ class RouteFollower:
         self.blocked_since = None
         self.blocked_why = ""
 
+    def replan(self) -> None:
+        """Plan afresh at the next steer (after an escape moved the chair), keeping the doors
+        already turned at and the no-route clock: an escape is not a way round."""
+        self.route = None
+        self._age = 0
+
     def no_route(self, t_s: float) -> str | None:
         """The reason to stop when the route has been blocked for `no_route_s` (else None)."""
         if self.blocked_since is None or t_s - self.blocked_since < self.settings.no_route_s:

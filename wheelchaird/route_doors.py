@@ -162,16 +162,17 @@ def shape(points: np.ndarray, doors: list[Door], approach_m: float, exit_m: floa
         if through:
             approach = pts[0]
         elif before is None:
-            # the route starts near the door: near the axis and too close to the door to turn
-            # there, it goes on through; otherwise it goes to the axis where it is (or, too close
-            # to turn there, `turn_room_m` out) and turns onto it there
+            # the route starts near the door: near the axis, it turns onto it where it is (on
+            # the axis abreast of it, or where it stands if that is nearer the door than a
+            # turn on the spot needs, as far as the governor lets it); off the axis, it goes out
+            # to the approach point first (room to straighten before the jambs)
             along = float((pts[0] - mid) @ n)
-            foot = mid + min(along, -turn_room_m) * n
-            near_axis = abs(float((pts[0] - mid) @ np.array([-n[1], n[0]]))) <= on_axis_m
-            if near_axis and along > -turn_room_m:
-                approach = pts[0]  # turn onto the axis where it stands, as far as the governor lets it
-            else:
-                approach = foot if np.hypot(*(pts[0] - foot)) > 0.05 else pts[0]
+            if abs(float((pts[0] - mid) @ np.array([-n[1], n[0]]))) <= on_axis_m:
+                foot = mid + along * n
+                if along > -turn_room_m or np.hypot(*(pts[0] - foot)) <= 0.05:
+                    approach = pts[0]
+                else:
+                    approach = foot
         if before is not None and np.hypot(*(head[1][0] - approach)) < 0.2:
             head = head[:1]  # the route met the circle next to the approach point
         tail = [after[0][None, :], pts[after[1]:]] if after is not None else [pts[-1:]]
