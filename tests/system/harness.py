@@ -21,6 +21,35 @@ def config(**faults: Any) -> DaemonConfig:
     return cfg
 
 
+def config_file(tmp_path: Path, *, cb405: str | None = None, pic: str | None = None,
+                socket: str | None = None, map_name: str = "open-room.toml", parity: str | None = None,
+                replace: dict[str, str] | None = None, name: str = "wheelchaird.toml") -> Path:
+    """The shipped config as a file in tmp_path: its map, chair and rule bases by absolute path,
+    the ports, socket and parity given, the state directory in tmp_path, `replace` applied last."""
+    text = DEFAULT_CONFIG.read_text()
+    changes = {
+        'map = "maps/bedroom.toml"': f'map = "{MAPS / map_name}"',
+        'chair = "chair.toml"': f'chair = "{ROOT / "config" / "chair.toml"}"',
+        'avoid = "fuzzy/avoid.toml"': f'avoid = "{ROOT / "config" / "fuzzy" / "avoid.toml"}"',
+        'seek = "fuzzy/seek.toml"': f'seek = "{ROOT / "config" / "fuzzy" / "seek.toml"}"',
+        'state_dir = "/var/lib/wheelchaird"': f'state_dir = "{tmp_path / "state"}"',
+    }
+    if cb405 is not None:
+        changes['port = "/dev/ttyUSB0"'] = f'port = "{cb405}"'
+    if pic is not None:
+        changes['port = "/dev/ttyUSB1"'] = f'port = "{pic}"'
+    if socket is not None:
+        changes['socket = "/run/wheelchaird/control.sock"'] = f'socket = "{socket}"'
+    if parity is not None:
+        changes['parity = "E"'] = f'parity = "{parity}"'
+    for old, new in {**changes, **(replace or {})}.items():
+        assert old in text, f"the shipped config no longer has {old!r}"
+        text = text.replace(old, new)
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
 def bench_scenario(tmp_path: Path, events: str = "", *, time_limit: float = 120.0, name: str = "bench",
                    goal_x: float = 3.0) -> Path:
     """The open room, 3 m straight ahead, with the given [[events]] TOML appended."""

@@ -13,9 +13,8 @@ from pathlib import Path
 
 import pytest
 
-from tests.system.harness import MAPS, ROOT
+from tests.system.harness import MAPS, ROOT, config_file
 from wheelchaird import cli
-from wheelchaird.config import DEFAULT_CONFIG
 
 GOOD_SCENARIO = ROOT / "config" / "scenarios" / "bench-straight.toml"
 GOOD = {
@@ -88,14 +87,7 @@ def test_wheelchair_eval_run_says_why_a_scenario_is_bad(tmp_path: Path, capsys: 
 
 
 def test_a_port_that_does_not_exist_is_bad_configuration_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    text = DEFAULT_CONFIG.read_text().replace('port = "/dev/ttyUSB0"', f'port = "{tmp_path / "ttyUSB9"}"')
-    text = text.replace('map = "maps/bedroom.toml"', f'map = "{ROOT / "config" / "maps" / "bedroom.toml"}"')
-    text = text.replace('chair = "chair.toml"', f'chair = "{ROOT / "config" / "chair.toml"}"')
-    text = text.replace('avoid = "fuzzy/avoid.toml"', f'avoid = "{ROOT / "config" / "fuzzy" / "avoid.toml"}"')
-    text = text.replace('seek = "fuzzy/seek.toml"', f'seek = "{ROOT / "config" / "fuzzy" / "seek.toml"}"')
-    text = text.replace('socket = "/run/wheelchaird/control.sock"', f'socket = "{tmp_path / "ctl.sock"}"')
-    path = tmp_path / "wheelchaird.toml"
-    path.write_text(text)
+    path = config_file(tmp_path, cb405=str(tmp_path / "ttyUSB9"), socket=str(tmp_path / "ctl.sock"))
     code = cli.main(["--config", str(path)])
     err = capsys.readouterr().err
     assert code == 2, err

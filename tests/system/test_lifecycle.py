@@ -13,9 +13,8 @@ import pytest
 
 from firmware_protocol.registers import Mode
 from sim_hw.emulator import Emulator
-from tests.system.harness import ROOT, bench_scenario, cycles, start
+from tests.system.harness import ROOT, bench_scenario, config_file, cycles, start
 from wheelchaird import cli
-from wheelchaird.config import DEFAULT_CONFIG
 
 
 def test_shutdown_leaves_the_cb405_stopped_with_zero_setpoints(tmp_path: Path) -> None:
@@ -117,17 +116,8 @@ def test_pose_request_resets_the_estimate(tmp_path: Path) -> None:
 
 
 def _bad_config(tmp_path: Path, port_cb405: str, port_pic: str) -> Path:
-    text = DEFAULT_CONFIG.read_text()
-    text = text.replace('port = "/dev/ttyUSB0"', f'port = "{port_cb405}"')
-    text = text.replace('port = "/dev/ttyUSB1"', f'port = "{port_pic}"')
-    text = text.replace('map = "maps/bedroom.toml"', f'map = "{ROOT / "config" / "maps" / "open-room.toml"}"')
-    text = text.replace('chair = "chair.toml"', f'chair = "{ROOT / "config" / "chair.toml"}"')
-    text = text.replace('avoid = "fuzzy/avoid.toml"', f'avoid = "{ROOT / "config" / "fuzzy" / "avoid.toml"}"')
-    text = text.replace('seek = "fuzzy/seek.toml"', f'seek = "{ROOT / "config" / "fuzzy" / "seek.toml"}"')
-    text = text.replace("stop_distance_m = 0.25", "stop_distance_m = -0.25")
-    path = tmp_path / "bad.toml"
-    path.write_text(text)
-    return path
+    return config_file(tmp_path, cb405=port_cb405, pic=port_pic, name="bad.toml",
+                       replace={"stop_distance_m = 0.25": "stop_distance_m = -0.25"})
 
 
 def test_bad_config_exits_2_and_never_opens_a_port(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

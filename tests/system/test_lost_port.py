@@ -24,10 +24,9 @@ from typing import Any
 import pytest
 
 from firmware_protocol.registers import Mode
-from tests.system.harness import MAPS, ROOT, bench_scenario
+from tests.system.harness import ROOT, bench_scenario, config_file
 from wheelchaird.boards import Cb405Client
 from wheelchaird.clock import MonotonicClock
-from wheelchaird.config import DEFAULT_CONFIG
 from wheelchaird.ctl import CtlError, send_request
 from wheelchaird.link import BoardLink
 
@@ -54,20 +53,8 @@ def _until(what: str, predicate: Any, limit_s: float = 30.0) -> Any:
 
 
 def _config(tmp_path: Path, links: tuple[Path, Path], sock: Path) -> Path:
-    text = DEFAULT_CONFIG.read_text()
-    text = text.replace('port = "/dev/ttyUSB0"', f'port = "{links[0]}"')
-    text = text.replace('port = "/dev/ttyUSB1"', f'port = "{links[1]}"')
-    text = text.replace('parity = "E"', 'parity = "N"')  # a pty carries no parity
-    text = text.replace('map = "maps/bedroom.toml"', f'map = "{MAPS / "open-room.toml"}"')
-    text = text.replace('chair = "chair.toml"', f'chair = "{ROOT / "config" / "chair.toml"}"')
-    text = text.replace('avoid = "fuzzy/avoid.toml"', f'avoid = "{ROOT / "config" / "fuzzy" / "avoid.toml"}"')
-    text = text.replace('seek = "fuzzy/seek.toml"', f'seek = "{ROOT / "config" / "fuzzy" / "seek.toml"}"')
-    text = text.replace('socket = "/run/wheelchaird/control.sock"', f'socket = "{sock}"')
-    text = text.replace('state_dir = "/var/lib/wheelchaird"', f'state_dir = "{tmp_path / "state"}"')
-    assert text.count('parity = "N"') == 2 and str(sock) in text and str(tmp_path / "state") in text
-    path = tmp_path / "wheelchaird.toml"
-    path.write_text(text)
-    return path
+    # a pty carries no parity
+    return config_file(tmp_path, cb405=str(links[0]), pic=str(links[1]), socket=str(sock), parity="N")
 
 
 def _status(sock: Path) -> dict[str, Any] | None:
