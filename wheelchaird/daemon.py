@@ -531,6 +531,7 @@ class Daemon:
 
     def _leave_driving(self) -> None:
         self.governor.reset()
+        self.gather.reset()  # a resume starts a new episode: no turn carried over from before the stop
         self._board_stop()
 
     # ------------------------------------------------------------------ the cycle
@@ -998,9 +999,10 @@ class Daemon:
         log.info("stopped", mode=self.modes.mode)
 
     def save_calibration(self) -> bool:
-        """Keep the estimator's learnt odometry calibration in the state directory (if it changed)."""
+        """Keep the estimator's learnt odometry calibration in the state directory (if it changed),
+        only while the estimate is sure: scale factors learnt against a wrong pose are not kept."""
         calib = self.localiser.calibration
-        if calib is None or not self.pose_known:
+        if calib is None or not self.pose_known or not self._sure_now:
             return False
         values = (calib.left, calib.right, calib.track, calib.sd_left, calib.sd_right, calib.sd_track)
         if self._calib_saved is not None and max(abs(a - b) for a, b in zip(values, self._calib_saved)) < 1e-4:

@@ -172,3 +172,24 @@ def test_the_daemon_asks_systemd_for_time_while_the_filter_prepares_its_map(tmp_
     quiet = Recorder()
     Daemon(with_method(config(), "ekf", state_dir=tmp_path / "state"), MonotonicClock(), notifier=quiet)
     assert quiet.sent == []
+
+
+def test_no_calibration_is_kept_while_the_estimate_is_unsure(tmp_path: Path) -> None:
+    """Scale factors learnt against a pose the filter is unsure of must not outlive the run."""
+    state = tmp_path / "state"
+    run = start(_tyres(tmp_path), with_method(config(), "pf"), state_dir=state, goto=False)
+    try:
+        daemon = run.daemon
+        pose = daemon.localiser.pose
+        assert daemon.submit("pose", x=float(pose[0]), y=float(pose[1]), theta=float(pose[2]),
+                             sd_xy=1.0, sd_theta=0.5)["ok"]
+        cycles(run, 1)
+        assert daemon.localiser.confidence() != "sure"
+        assert not daemon.save_calibration() and not (state / FILE_NAME).exists()
+        assert daemon.submit("pose", x=float(pose[0]), y=float(pose[1]), theta=float(pose[2]),
+                             sd_xy=0.02, sd_theta=0.01)["ok"]
+        cycles(run, 2)
+        assert daemon.localiser.confidence() == "sure"
+        assert daemon.save_calibration() and (state / FILE_NAME).exists()
+    finally:
+        run.finish()

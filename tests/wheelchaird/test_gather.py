@@ -58,15 +58,63 @@ def test_a_turn_the_governor_refuses_is_not_sent_and_the_other_way_is_tried() ->
 
 def test_it_gives_up_after_two_full_turns_until_a_new_episode() -> None:
     g = _gather()
-    turning = (-GATHER_SPEED_M_S, GATHER_SPEED_M_S)
-    per_cycle = 2 * GATHER_SPEED_M_S / 0.56
+    per_cycle = 2 * GATHER_SPEED_M_S / 0.56  # rad a cycle at the gather speed, dt = 1 s
+    cap = math.ceil(4 * math.pi / per_cycle)
+    wheels = STILL
     sent = 0
-    for _ in range(int(4 * math.pi / per_cycle) + 10):
-        _, gathered = g.apply(STOPPED, True, turning, 1.0, FAR, NONE, 0.3)
+    for _ in range(GATHER_AFTER + cap + 10):
+        turn, gathered = g.apply(STOPPED, True, wheels, 1.0, FAR, NONE, 0.3)
         sent += gathered
-    assert g.turned_rad >= 4 * math.pi and sent <= int(4 * math.pi / per_cycle) + 1
+        # the encoders next cycle measure what was sent (a board that tracks it)
+        wheels = (turn.left_m_s, turn.right_m_s) if gathered else STILL
+    assert g.turned_rad >= 4 * math.pi
+    assert cap - 1 <= sent <= cap + 1  # it turned, continuously, and stopped at two full turns
     assert g.apply(STOPPED, True, STILL, 1.0, FAR, NONE, 0.3) == (STOPPED, False)
     g.reset()  # sure again, or re-posed: a new episode may turn again
     for _ in range(GATHER_AFTER):
         _, gathered = g.apply(STOPPED, True, STILL, 1.0, FAR, NONE, 0.3)
     assert gathered
+
+
+def test_a_rolling_chair_gets_no_turn_unless_the_last_cycle_sent_one() -> None:
+    g = _gather()
+    rolling = (0.04, -0.01)  # above the still limit: coasting down, or after a resume
+    for _ in range(GATHER_AFTER + 3):
+        assert g.apply(STOPPED, True, rolling, 1.0, FAR, NONE, 0.3) == (STOPPED, False)
+    # a turn of its own continues although the wheels are moving (at its own speed) ...
+    g2 = _gather()
+    for _ in range(GATHER_AFTER):
+        turn, gathered = g2.apply(STOPPED, True, STILL, 1.0, FAR, NONE, 0.3)
+    assert gathered
+    turn2, gathered2 = g2.apply(STOPPED, True, (turn.left_m_s, turn.right_m_s), 1.0, FAR, NONE, 0.3)
+    assert gathered2
+    # ... and after a cycle that sent none, a moving chair is not turned again
+    g2.apply(GovernorResult(0.1, 0.1), True, STILL, 1.0, FAR, NONE, 0.3)
+    assert g2.apply(STOPPED, True, rolling, 1.0, FAR, NONE, 0.3) == (STOPPED, False)
+
+
+def test_the_turn_is_checked_from_the_motion_the_wheels_are_in() -> None:
+    """The governor's refusal sets its ramp to rest; the turn must be judged from the real motion."""
+    governor = Governor(GovernorSettings(), FOOTPRINT, 0.56, SONARS)
+    g = GatherTurn(governor, 0.56)
+    for _ in range(GATHER_AFTER):
+        turn, gathered = g.apply(STOPPED, True, STILL, 1.0, FAR, NONE, 0.3)
+    assert gathered
+    seen: list[tuple[float, float]] = []
+    real_apply = governor.apply
+
+    def spy(*args: object, **kw: object) -> GovernorResult:
+        seen.append(governor.previous)
+        return real_apply(*args, **kw)  # type: ignore[arg-type]
+
+    governor.previous = (0.0, 0.0)  # what Governor._zero left after refusing this cycle's wish
+    governor.apply = spy  # type: ignore[method-assign]
+    g.apply(STOPPED, True, (turn.left_m_s, turn.right_m_s), 1.0, FAR, NONE, 0.3)
+    assert seen and seen[0] == (turn.left_m_s, turn.right_m_s)
+
+
+def test_a_non_finite_command_is_never_turned_into_a_gather_turn() -> None:
+    g = _gather()
+    nan = GovernorResult(0.0, 0.0, "non-finite command", stopped=True)
+    for _ in range(GATHER_AFTER + 3):
+        assert g.apply(nan, True, STILL, 1.0, FAR, NONE, 0.3) == (nan, False)

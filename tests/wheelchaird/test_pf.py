@@ -299,3 +299,33 @@ def test_the_covariance_is_consistent_over_monte_carlo_runs(room_table) -> None:
             e[2] = (e[2] + math.pi) % (2 * math.pi) - math.pi
             nees.append(float(e @ np.linalg.solve(pf.cov, e)))
     assert 0.5 < float(np.median(nees)) < 6.0, np.median(nees)
+
+
+@pytest.mark.parametrize("damage", ["empty", "truncated", "wrong_shape"])
+def test_a_damaged_table_cache_is_built_again_not_a_failed_start(tmp_path: Path, damage: str) -> None:
+    geometry = BeamGeometry(0.26, 0.5, 3.0)
+    polygons: list[np.ndarray] = []
+    first = RayTable.load_or_build(ROOM.segments(), polygons, geometry, tmp_path)
+    [cached] = list(tmp_path.glob("raytable-*.npz"))
+    whole = cached.read_bytes()
+    if damage == "empty":
+        cached.write_bytes(b"")  # EOFError from np.load
+    elif damage == "truncated":
+        cached.write_bytes(whole[: len(whole) // 2])  # zipfile.BadZipFile
+    else:
+        np.savez(cached, ranges_mm=first.ranges_mm[:, :, :3], free=first.free, x0=first.x0, y0=first.y0)
+    with capture_logs() as logs:
+        again = RayTable.load_or_build(ROOM.segments(), polygons, geometry, tmp_path)
+    assert any(e["event"] == "raytable_cache_unreadable" for e in logs)
+    assert np.array_equal(again.ranges_mm, first.ranges_mm) and np.array_equal(again.free, first.free)
+    assert RayTable._load(cached, geometry).ranges_mm.shape == first.ranges_mm.shape  # and written whole again
+    assert not list(tmp_path.glob("*.tmp"))
+
+
+def test_a_non_finite_covariance_is_never_sure(room_table: RayTable) -> None:
+    pf = _filter(room_table)
+    pf.reset((3.0, 2.0, 0.0), sd_xy_m=0.02, sd_theta_rad=0.01)
+    assert pf.confidence() == "sure"
+    pf.particles[0, X] = math.nan  # one particle gone bad
+    assert not np.all(np.isfinite(pf.cov)) or not np.all(np.isfinite(pf.pose))
+    assert pf.confidence() == "unsure"

@@ -20,6 +20,7 @@ over cells.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import math
 import os
@@ -248,22 +249,43 @@ class RayTable:
         path = None if cache_dir is None else Path(cache_dir) / name
         if path is not None and path.is_file():
             try:
-                with np.load(path) as data:
-                    return cls(data["ranges_mm"], data["free"], float(data["x0"]), float(data["y0"]), geometry)
-            except (OSError, ValueError, KeyError) as exc:
-                log.warning("raytable_cache_unreadable", path=str(path), error=str(exc))
+                return cls._load(path, geometry)
+            except Exception as exc:  # any damage (empty, truncated, wrong arrays): build it again
+                log.warning("raytable_cache_unreadable", path=str(path), error=f"{type(exc).__name__}: {exc}")
         table = cls.build(segments, polygons, geometry)
         if path is not None:
             table.save(path)
         return table
 
+    @classmethod
+    def _load(cls, path: Path, geometry: BeamGeometry) -> RayTable:
+        """A cached table, checked: a file that is not whole raises (the caller builds it again)."""
+        with np.load(path) as data:
+            ranges_mm, free = data["ranges_mm"], data["free"]
+            x0, y0 = float(data["x0"]), float(data["y0"])
+        if ranges_mm.dtype != np.uint16 or ranges_mm.ndim != 3 or ranges_mm.shape[2] != BINS:
+            raise ValueError(f"ranges_mm is {ranges_mm.dtype} {ranges_mm.shape}, not uint16 (ny, nx, {BINS})")
+        if free.dtype != np.bool_ or free.shape != ranges_mm.shape[:2]:
+            raise ValueError(f"free is {free.dtype} {free.shape}, not bool {ranges_mm.shape[:2]}")
+        if not (math.isfinite(x0) and math.isfinite(y0)):
+            raise ValueError(f"origin ({x0}, {y0}) is not finite")
+        return cls(ranges_mm, free, x0, y0, geometry)
+
     def save(self, path: Path) -> None:
-        """Write the table atomically (a temporary file renamed over the name); a failure is only logged."""
+        """Write the table atomically (a temporary file, synced, renamed over the name); a failure is only logged."""
+        tmp: str | None = None
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
             fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
             with os.fdopen(fd, "wb") as f:
                 np.savez(f, ranges_mm=self.ranges_mm, free=self.free, x0=self.x0, y0=self.y0)
+                f.flush()
+                os.fsync(f.fileno())  # a power cut leaves the old file or the new one, never half of it
             os.replace(tmp, path)
+            tmp = None
         except OSError as exc:
             log.warning("raytable_cache_not_written", path=str(path), error=str(exc))
+        finally:
+            if tmp is not None:
+                with contextlib.suppress(OSError):
+                    os.unlink(tmp)
