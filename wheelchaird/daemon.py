@@ -620,10 +620,11 @@ class Daemon:
             log.exception("cycle_error", k=k)
             self.modes.fail(f"cycle raised {type(exc).__name__}: {exc}")
             self.governor.reset()
+            self.gather.reset()
             try:
-                self._send_command(0.0, 0.0)
-            except Exception:
-                pass
+                self._board_stop()  # zero, then MODE = STOP: the board as in every other non-driving mode
+            except Exception:  # the link's own errors are logged inside; anything else must not stop the loop
+                log.exception("stop_after_cycle_error_failed", k=k)
             record = self._record(k, t_start, None, None, 0.0)
         self._publish(record)
         if self.telemetry is not None:
