@@ -10,7 +10,15 @@ from pathlib import Path
 import pytest
 
 from wheelchaird.evaluate.cli import main
-from wheelchaird.evaluate.runner import plan_jobs, run_job, run_jobs, scenario_for_job, scenario_with_seed
+from wheelchaird.evaluate.runner import (
+    assumed_sigma,
+    plan_jobs,
+    run_job,
+    run_jobs,
+    scenario_for_job,
+    scenario_with_seed,
+    with_method,
+)
 from wheelchaird.telemetry import RESULTS, read_telemetry
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -91,17 +99,27 @@ def test_seed_copy_keeps_arrays_and_tables_intact(tmp_path: Path) -> None:
 def test_a_perturbed_copy_scales_the_sonar_physics_and_nothing_else(tmp_path: Path) -> None:
     drift = ROOT / "config" / "scenarios" / "drift" / "drift-room-c.toml"
     assert scenario_for_job(drift, 1, tmp_path) == drift  # its own seed, no perturbation: the file itself
-    copy = scenario_for_job(drift, 104, tmp_path, perturb_sonar=0.3)
+    copy = scenario_for_job(drift, 104, tmp_path, perturb_sonar=0.3, assumed_sigma_m=0.1)
     data, original = tomllib.loads(copy.read_text()), tomllib.loads(drift.read_text())
     assert data["seed"] == 104 and Path(data["map"]) == (drift.parent / original["map"]).resolve()
-    scales = {k: data["noise"].pop(k) for k in ("sonar_beam_scale", "sonar_specular_scale", "sonar_sigma_scale")}
-    assert scales == pytest.approx({"sonar_beam_scale": 1.3, "sonar_specular_scale": 1.3, "sonar_sigma_scale": 1.3})
+    changed = {k: data["noise"].pop(k) for k in ("sonar_beam_scale", "sonar_specular_scale", "sonar_sigma_scale")}
+    assert changed == pytest.approx({"sonar_beam_scale": 1.3, "sonar_specular_scale": 1.3, "sonar_sigma_scale": 1.0})
+    assert data["noise"].pop("sonar_sigma") == pytest.approx(0.13)  # 30 % above what the filter assumes
+    original["noise"].pop("sonar_sigma")
     assert data["noise"] == original["noise"] and data["unmapped"] == original["unmapped"]
-    # a file without [noise] gets one; scales already there are multiplied
-    narrow = scenario_for_job(STRAIGHT, 1, tmp_path, perturb_sonar=-0.3)
-    assert tomllib.loads(narrow.read_text())["noise"]["sonar_beam_scale"] == pytest.approx(0.7)
+    # a file without [noise] gets one; scales already there are multiplied; no filter sigma: the file's scaled
+    narrow = tomllib.loads(scenario_for_job(STRAIGHT, 1, tmp_path, perturb_sonar=-0.3).read_text())["noise"]
+    assert narrow["sonar_beam_scale"] == pytest.approx(0.7) and narrow["sonar_sigma_scale"] == pytest.approx(0.7)
     twice = scenario_for_job(copy, 104, tmp_path / "again", perturb_sonar=0.3)
     assert tomllib.loads(twice.read_text())["noise"]["sonar_specular_scale"] == pytest.approx(1.69)
+
+
+def test_the_assumed_sigma_is_the_running_filters() -> None:
+    from wheelchaird.config import load_config
+
+    config = load_config()
+    assert assumed_sigma(with_method(config, "ekf")) == config.ekf.sigma_range_m
+    assert assumed_sigma(with_method(config, "pf")) == config.localisation.sigma_m
 
 
 def test_first_seed_and_method_are_planned_per_job(tmp_path: Path) -> None:
@@ -123,4 +141,5 @@ def test_a_run_with_a_method_and_perturbed_sonars_is_driven_so(tmp_path: Path) -
     m = run_job(job)
     assert m.result in RESULTS and m.method == "ekf", m.reason
     header = read_telemetry(job.telemetry).header
-    assert tomllib.loads(Path(header["scenario"]).read_text())["noise"]["sonar_beam_scale"] == pytest.approx(1.3)
+    noise = tomllib.loads(Path(header["scenario"]).read_text())["noise"]
+    assert noise["sonar_beam_scale"] == pytest.approx(1.3) and noise["sonar_sigma"] == pytest.approx(0.13)

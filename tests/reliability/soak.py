@@ -37,6 +37,7 @@ from sim_hw.events import schedule_events
 from sim_hw.scenario import Event
 from tests.reliability.harness import DRIVING, FAULT_SCENARIOS, HELD, Supervised, daemon_config
 from wheelchaird.evaluate.planner import GridPlanner
+from wheelchaird.evaluate.runner import with_method
 from wheelchaird.evaluate.scene import scene_from_files
 
 WORLD = FAULT_SCENARIOS / "soak" / "cluttered-hall.toml"
@@ -69,6 +70,7 @@ class Fault:
 class SoakReport:
     hours: float
     seed: int
+    method: str = ""  # the [localisation] method the daemon ran
     cycles: int = 0
     sim_s: float = 0.0
     telemetry_records: int = 0
@@ -111,7 +113,7 @@ class SoakReport:
     def lines(self) -> list[str]:
         kinds = ", ".join(f"{k} {n}" for k, n in sorted(self.faults_by_kind.items()))
         return [
-            f"soak: {self.hours:g} simulated h, seed {self.seed}",
+            f"soak: {self.hours:g} simulated h, seed {self.seed}, localisation {self.method}",
             f"cycles                      {self.cycles} ({self.sim_s:.0f} simulated s), telemetry records {self.telemetry_records}",
             f"faults injected             {self.faults_injected} ({kinds})",
             f"faults detected             {self.faults_detected}",
@@ -184,12 +186,16 @@ def _allowance(kind: str, max_failures: int) -> tuple[bool, int]:
     return True, 0  # joystick, estop
 
 
-def soak(hours: float, seed: int = 1, progress: Callable[[str], None] | None = None) -> SoakReport:
-    """Run the soak; the report (never raises for what the daemon does: problems are listed)."""
+def soak(
+    hours: float, seed: int = 1, progress: Callable[[str], None] | None = None, method: str | None = None
+) -> SoakReport:
+    """Run the soak (`method`: the [localisation] method, default the shipped config's); the report
+    (never raises for what the daemon does: problems are listed)."""
     rng = random.Random(seed)  # the faults
     goal_rng = random.Random(seed + 1_000_003)  # the goals: a shorter soak is a prefix of a longer one
     report = SoakReport(hours=hours, seed=seed)
-    config = daemon_config()
+    config = with_method(daemon_config(), method)
+    report.method = getattr(getattr(config, "localisation", None), "method", "ekf")
     period = config.cycle.period_s
     max_failures = config.faults.max_consecutive_failures
     total_cycles = int(round(hours * 3600.0 / period))

@@ -9,9 +9,13 @@ one broken run never loses the others.
 
 A job may override the daemon's `[localisation] method` (`--method ekf|pf`)
 and move the emulated sonars away from what the daemon assumes
-(`--perturb-sonar F`: the scenario's beam width, specular cut-off and sonar
-sigma multiplied by 1 + F, through the `[noise]` keys `sonar_beam_scale`,
-`sonar_specular_scale`, `sonar_sigma` of a copy of the scenario).
+(`--perturb-sonar F`, through the `[noise]` keys of a copy of the scenario):
+the beam width and the specular cut-off multiplied by 1 + F
+(`sonar_beam_scale`, `sonar_specular_scale`: the emulator's defaults are the
+chair file's half-angle and 0.5 rad, which is what the filters are told),
+and the sonar noise set to 1 + F times the sigma the running filter assumes
+(`sonar_sigma`: `[localisation] sigma_m` for the particle filter, `[ekf]
+sigma_range_m` for the EKF, 0.1 m both as shipped).
 """
 
 from __future__ import annotations
@@ -41,6 +45,7 @@ from wheelchaird.evaluate.trace import load_trace
 
 __all__ = [
     "Job",
+    "assumed_sigma",
     "check_method",
     "error_metrics",
     "plan_jobs",
@@ -49,6 +54,7 @@ __all__ = [
     "scenario_for_job",
     "scenario_with_seed",
     "source_version",
+    "with_method",
 ]
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -141,26 +147,31 @@ def scenario_with_seed(scenario: Path, seed: int, out_dir: Path) -> Path:
     return copy
 
 
-# The emulator's [noise] scales of the sonar physics (sim_hw/scenario.py NoiseSpec), default 1.
-_PERTURBED = ("sonar_beam_scale", "sonar_specular_scale", "sonar_sigma_scale")
+# The emulator's [noise] scales of the beam and the specular cut-off (sim_hw/scenario.py NoiseSpec), default 1.
+_SCALED = ("sonar_beam_scale", "sonar_specular_scale")
+_SET = ("sonar_sigma", "sonar_sigma_scale")  # the noise itself: set, not scaled
 
 
-def _perturbed_noise(lines: list[str], scales: dict[str, float]) -> list[str]:
-    """The file's lines with the [noise] table's sonar scales set to `scales` (the table added if absent)."""
-    new = [f"{key} = {value!r}" for key, value in scales.items()]
+def _perturbed_noise(lines: list[str], values: dict[str, float]) -> list[str]:
+    """The file's lines with the [noise] table's keys `values` set (the table added if absent)."""
+    new = [f"{key} = {value!r}" for key, value in values.items()]
     start = next((i for i, line in enumerate(lines) if re.match(r"^\s*\[\s*noise\s*\]\s*(#.*)?$", line)), None)
     if start is None:
         return [*lines, "", "[noise]", *new]
     end = next((i for i in range(start + 1, len(lines)) if _TABLE_HEADER.match(lines[i])), len(lines))
-    body = [line for line in lines[start + 1 : end] if not re.match(rf"\s*({'|'.join(_PERTURBED)})\s*=", line)]
+    body = [line for line in lines[start + 1 : end] if not re.match(rf"\s*({'|'.join(values)})\s*=", line)]
     return [*lines[: start + 1], *new, *body, *lines[end:]]
 
 
-def scenario_for_job(scenario: Path, seed: int, out_dir: Path, perturb_sonar: float = 0.0) -> Path:
+def scenario_for_job(
+    scenario: Path, seed: int, out_dir: Path, perturb_sonar: float = 0.0, assumed_sigma_m: float | None = None
+) -> Path:
     """The scenario file as a job drives it: `scenario_with_seed`, and with the sonars perturbed.
 
-    Perturbed, the copy's `[noise]` sonar scales are the file's (default 1)
-    times 1 + perturb_sonar; it is read back to prove that and that nothing
+    Perturbed, the copy's `[noise]` beam and specular scales are the file's
+    (default 1) times 1 + perturb_sonar, and its sonar sigma is 1 +
+    perturb_sonar times `assumed_sigma_m` (the filter's; None: the file's
+    sigma is scaled instead). It is read back to prove that and that nothing
     else changed.
     """
     path = scenario_with_seed(scenario, seed, out_dir)
@@ -172,17 +183,30 @@ def scenario_for_job(scenario: Path, seed: int, out_dir: Path, perturb_sonar: fl
     noise = data.get("noise", {})
     if not isinstance(noise, dict):
         raise ValueError(f"{scenario}: noise: not a table, cannot perturb the sonars")
-    scales = {key: float(noise.get(key, 1.0)) * factor for key in _PERTURBED}
+    values = {key: float(noise.get(key, 1.0)) * factor for key in _SCALED}
+    if assumed_sigma_m is not None:
+        values.update(sonar_sigma=assumed_sigma_m * factor, sonar_sigma_scale=1.0)
+    else:
+        values["sonar_sigma_scale"] = float(noise.get("sonar_sigma_scale", 1.0)) * factor
     lines = path.read_text().splitlines()
     top = next((i for i, line in enumerate(lines) if _TABLE_HEADER.match(line)), len(lines))
     head = [line for line in lines[:top] if not re.match(r"\s*map\s*=", line)] + [f"map = {json.dumps(str(map_path))}"]
     copy = out_dir / "scenarios" / f"{scenario.stem}-seed{seed}-sonar{perturb_sonar:+g}.toml"
     copy.parent.mkdir(parents=True, exist_ok=True)
-    copy.write_text("\n".join(_perturbed_noise(head + lines[top:], scales)) + "\n")
-    expected = {**data, "map": str(map_path), "noise": {**noise, **scales}}
+    copy.write_text("\n".join(_perturbed_noise(head + lines[top:], values)) + "\n")
+    expected = {**data, "map": str(map_path), "noise": {**noise, **values}}
     if read_toml(copy) != expected or load_scenario_file(copy)[1] != map_path:
         raise ValueError(f"{scenario}: could not write a copy with the sonars perturbed by {perturb_sonar:+g} ({copy})")
     return copy
+
+
+def assumed_sigma(config: Any) -> float:
+    """The sonar sigma the configured estimator assumes, m (the EKF's largest when it has one per sensor)."""
+    loc = getattr(config, "localisation", None)
+    if loc is not None and loc.method == "pf":
+        return float(loc.sigma_m)
+    sigma = config.ekf.sigma_range_m
+    return float(max(sigma)) if isinstance(sigma, (list, tuple)) else float(sigma)
 
 
 def check_method(config_path: str | os.PathLike[str] | None, method: str | None) -> None:
@@ -190,10 +214,10 @@ def check_method(config_path: str | os.PathLike[str] | None, method: str | None)
     from wheelchaird.config import load_config  # noqa: PLC0415
 
     if method is not None:
-        _with_method(load_config(config_path) if config_path is not None else load_config(), method)
+        with_method(load_config(config_path) if config_path is not None else load_config(), method)
 
 
-def _with_method(config: Any, method: str | None) -> Any:
+def with_method(config: Any, method: str | None) -> Any:
     """The config with its [localisation] method replaced (validated as the config file would be)."""
     if method is None:
         return config
@@ -219,8 +243,8 @@ def _drive(job: Job) -> None:
     configure_logging("error", sys.stderr)  # the report carries the story; keep the progress readable
     out_dir = job.telemetry.parent.parent
     job.telemetry.parent.mkdir(parents=True, exist_ok=True)
-    scenario = scenario_for_job(job.scenario, job.seed, out_dir, job.perturb_sonar)
-    config = _with_method(load_config(job.config) if job.config is not None else load_config(), job.method)
+    config = with_method(load_config(job.config) if job.config is not None else load_config(), job.method)
+    scenario = scenario_for_job(job.scenario, job.seed, out_dir, job.perturb_sonar, assumed_sigma(config))
     with TelemetryWriter(job.telemetry, keep_previous=0) as writer:
         emulate.run_scenario(config, scenario, fast=True, telemetry=writer, out=io.StringIO())
 
