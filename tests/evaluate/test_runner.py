@@ -67,6 +67,7 @@ def test_cli_run_writes_the_report(tmp_path: Path, capsys: pytest.CaptureFixture
     report = json.loads((tmp_path / "out" / "report.json").read_text())
     assert len(report["runs"]) == 1
     assert report["created"].endswith("Z") and len(report["source"]["commit"]) >= 7  # which code made it
+    assert report["method"] == report["runs"][0]["method"] in ("ekf", "pf")  # the default, as the daemon said
     arrived = report["runs"][0]["result"] == "arrived" and report["runs"][0]["collisions"] == 0
     assert code == (0 if arrived else 1)
     assert "bench-straight" in capsys.readouterr().out

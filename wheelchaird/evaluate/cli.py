@@ -82,7 +82,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         source=source_version(),
         seeds=args.seeds,
         first_seed=args.first_seed,
-        method=args.method,
+        # the method asked for, else the one the daemon said it ran (the config's default)
+        method=args.method or "/".join(sorted({r.method for r in runs if r.method})) or None,
         perturb_sonar=args.perturb_sonar,
         scenario_files=[str(Path(s).resolve()) for s in args.scenarios],
     )
