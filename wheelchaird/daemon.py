@@ -731,10 +731,12 @@ class Daemon:
         """The map's walls near the chair, the echoes they explain, the echo memory, the avoidance's view."""
         walls = self.walls.near(loc.pose, EXPLAIN_RADIUS_M) if loc.pose is not None else None
         explained: list[bool] | None = None
+        explained_at = np.zeros((0, 2))
         if loc.sure and polled.pic is not None and walls is not None:
             # an echo where the map has a surface (a wall, a jamb, a corner): the wall
             # check covers it, and its arc (most of which is empty) need not be remembered
-            explained = self.walls.explains(walls, sensed.fired or self.governor.sonars, sensed.ranges, MAP_EXPLAINS_M)
+            explained, explained_at = self.walls.explains_at(
+                walls, sensed.fired or self.governor.sonars, sensed.ranges, MAP_EXPLAINS_M)
         odom_now = tuple(float(v) for v in self.odometry.pose)
         if polled.pic is not None:
             self.memory.update(self.clock.now(), odom_now, sensed.ranges, explained, sensed.fired)
@@ -747,7 +749,8 @@ class Daemon:
         mapped = explained if (explained is not None and self.router is not None) else [False] * len(present)
         avoid_ranges = [_nearer(None if mapped[i] else present[i], m)
                         for i, m in zip(self.avoid_sensors, remembered)]
-        return Perceived(walls, explained, odom_now, self.memory.points_body(odom_now), avoid_ranges)  # type: ignore[arg-type]
+        return Perceived(walls, explained, explained_at, odom_now, self.memory.points_body(odom_now),  # type: ignore[arg-type]
+                         avoid_ranges)
 
     def _stage_plan(self, loc: Localised, seen: Perceived) -> Planned:
         """The goal in polar form; with the route on, the route's carrot point instead."""
@@ -821,7 +824,7 @@ class Daemon:
         if not decision.drive:
             self.governor.reset()
             return Governed((0.0, 0.0), None, decision)
-        known = [seen.heard]
+        known = [seen.heard, seen.explained_at]  # an explained echo: its mapped surface, and where it was heard
         walls = seen.walls
         if walls is not None and len(walls):
             known.append(walls[np.hypot(walls[:, 0], walls[:, 1]) < GOVERNOR_WALLS_M])

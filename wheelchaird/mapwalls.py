@@ -61,7 +61,20 @@ class MapWalls:
         mounted or in the beam widened by `widen_rad` (a jamb at the beam's edge falls just
         outside it at an estimated pose a few centimetres off). Nearest, in both: an
         obstacle standing nearer than the map's surface is never explained by it."""
-        out = []
+        return self.explains_at(body_walls, sonars, ranges_m, tolerance_m, widen_rad)[0]
+
+    def explains_at(self, body_walls: np.ndarray, sonars: Sequence[SonarMount], ranges_m: Sequence[float | None],
+                    tolerance_m: float, widen_rad: float = 0.1) -> tuple[list[bool], np.ndarray]:
+        """`explains`, and where each explained echo came from: the point at the range read, on
+        the bearing of the mapped point that explains it (body frame, one row per explained echo).
+
+        The map's surface is placed by the estimate, the range by the sonar: with the estimate a
+        few centimetres and a few hundredths of a radian off, a jamb 0.1 m ahead reads 0.1 m while
+        its mapped point lies 0.2 m out. The governor checks these points beside the mapped
+        surface, so an explained echo is never trusted farther away than it was heard (a door
+        run collided with the front sonar reading 0.11 m when only the mapped jamb was checked)."""
+        out: list[bool] = []
+        where: list[tuple[float, float]] = []
         for mount, r in zip(sonars, ranges_m):
             if r is None or not math.isfinite(r) or not len(body_walls):
                 out.append(False)
@@ -71,9 +84,14 @@ class MapWalls:
             rho = np.hypot(dx, dy)
             ok = False
             for half in (mount.half_angle, mount.half_angle + widen_rad):
-                inside = off <= half
-                if inside.any() and abs(float(rho[inside].min()) - r) <= tolerance_m:
+                inside = np.flatnonzero(off <= half)
+                if not len(inside):
+                    continue
+                nearest = inside[int(np.argmin(rho[inside]))]
+                if abs(float(rho[nearest]) - r) <= tolerance_m:
                     ok = True
+                    k = float(r) / max(float(rho[nearest]), 1e-9)
+                    where.append((mount.x + k * float(dx[nearest]), mount.y + k * float(dy[nearest])))
                     break
             out.append(ok)
-        return out
+        return out, np.array(where, dtype=float).reshape(-1, 2)

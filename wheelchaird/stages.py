@@ -66,6 +66,7 @@ class Perceived:
 
     walls: np.ndarray | None  # body frame, near the estimate
     explained: list[bool] | None
+    explained_at: np.ndarray  # where each explained echo was heard (range read, mapped bearing), body frame
     odom: Pose  # the odometry pose the echo memory is kept in
     heard: np.ndarray  # remembered echo points, body frame
     avoid_ranges: list[float | None]  # dl, df, dr for the switch and the avoidance
