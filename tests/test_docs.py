@@ -172,6 +172,16 @@ def test_every_option_the_readme_names_is_in_the_programs_help() -> None:
     assert "fuzzy" in _help("wheelchaird").split("\n\n")[0]  # the usage line shows the sub-command
 
 
+def test_the_daemons_hand_written_usage_line_names_every_option() -> None:
+    from wheelchaird.cli import _parser
+
+    parser = _parser()
+    usage = parser.usage or ""
+    options = [o for a in parser._actions for o in a.option_strings if o.startswith("--") and o != "--help"]
+    assert len(options) >= 7
+    assert [o for o in options if o not in usage] == []
+
+
 def test_the_documented_telemetry_size_and_rotation_are_the_programs(tmp_path: Path) -> None:
     assert TelemetrySettings().max_bytes == 50_000_000
     assert "max_bytes = 50_000_000" in (ROOT / "config" / "wheelchaird.toml").read_text()

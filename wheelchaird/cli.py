@@ -38,8 +38,8 @@ def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="wheelchaird",
         usage=(
-            "wheelchaird [-h] [--config FILE] [--emulate [--fast] [--scenario FILE]] [--telemetry FILE]\n"
-            "                   [--log-level LEVEL]\n"
+            "wheelchaird [-h] [--config FILE] [--emulate [--fast] [--scenario FILE] [--view [HOST:PORT]]]\n"
+            "                   [--telemetry FILE] [--socket PATH] [--log-level LEVEL]\n"
             "       wheelchaird fuzzy {eval,export} ...   (`wheelchaird fuzzy --help`)"
         ),
         description="Controller daemon of an intelligent electric wheelchair (fuzzy-EKF navigation).",
