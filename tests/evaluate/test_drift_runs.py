@@ -20,7 +20,7 @@ from wheelchaird.evaluate.runner import plan_jobs, run_jobs
 
 ROOT = Path(__file__).resolve().parents[2]
 DRIFT = ROOT / "config" / "scenarios" / "drift"
-HELD_OUT = 101  # the first seed nobody tuned on (/work/notes: the pf tuning seeds are 1..10)
+HELD_OUT = 101  # the first seed nobody tuned on (the particle filter's tuning seeds were 1..10)
 
 
 def test_short_drift_runs_neither_collide_nor_arrive_falsely(tmp_path: Path) -> None:
