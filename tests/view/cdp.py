@@ -146,15 +146,20 @@ class Browser:
         return result["result"].get("value")
 
     async def wait_for(self, expression: str, timeout_s: float = 30.0, every_s: float = 0.1) -> Any:
-        """Poll `expression` until it is truthy; its value."""
+        """Poll `expression` until it is truthy; its value. An expression that throws (the page
+        not loaded yet) counts as false until the time is up."""
         loop = asyncio.get_running_loop()
         deadline = loop.time() + timeout_s
+        error: CdpError | None = None
         while True:
-            value = await self.eval(expression)
+            try:
+                value = await self.eval(expression)
+            except CdpError as err:
+                value, error = None, err
             if value:
                 return value
             if loop.time() > deadline:
-                raise CdpError(f"timed out waiting for {expression}; console: {self.console[-5:]}")
+                raise CdpError(f"timed out waiting for {expression} (last error: {error}); console: {self.console[-5:]}")
             await asyncio.sleep(every_s)
 
     async def screenshot(self, path: Path) -> bytes:

@@ -29,17 +29,12 @@ import pytest
 
 from tests.system.harness import bench_scenario
 from tests.view.cdp import Browser, find_chromium
+from tests.view.conftest import LiveDaemon, free_port, view_process
 
 pytestmark = pytest.mark.browser
 
 CHROMIUM = find_chromium()
 URL_LINE = re.compile(r"wheelchair-view: the chair's screen is at (http://\S+)")
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 class Stream:
@@ -85,7 +80,7 @@ def emulated_with_view(tmp_path: Path) -> Iterator[tuple[str, str, subprocess.Po
     """`wheelchaird --emulate --view` as a person starts it; (the page's URL, the socket, the process)."""
     sock = str(tmp_path / "control.sock")
     scenario = bench_scenario(tmp_path, time_limit=100000.0, goal_x=4.5, name="browser")
-    port = _free_port()
+    port = free_port()
     proc = subprocess.Popen(
         [sys.executable, "-m", "wheelchaird.cli", "--emulate", "--scenario", str(scenario), "--socket", sock,
          "--view", f"127.0.0.1:{port}", "--log-level", "warning"],
@@ -207,10 +202,51 @@ def test_the_page_in_chromium_shows_the_chair_moving_takes_a_tapped_goal_and_sto
                 "!document.getElementById('confirm').hidden && document.getElementById('confirm-text').textContent")
             assert question.startswith("Set the chair at (0.5") and "facing 90" in question, question
             await browser.tap_element("confirm-yes")
-            posed = stream.first(lambda f: f["pose"] is not None and math.dist(f["pose"][:2], [0.5, -1.0]) < 0.05
-                                 and abs(f["pose"][2] - math.pi / 2) < 0.05)
-            assert posed["mode"] == "stopped"  # a new pose does not start the chair
+            # the daemon's own reply, as the page got it: the pose it took
+            answer = await browser.wait_for("wheelchairView.lastReply && wheelchairView.lastReply.cmd === 'pose'"
+                                            " && wheelchairView.lastReply")
+            assert answer["status"] == 200 and answer["reply"]["ok"], answer
+            x, y, theta = answer["reply"]["pose"]
+            assert math.dist((x, y), (0.5, -1.0)) < 0.05 and abs(theta - math.pi / 2) < 0.05, answer
+            later = stream.after(stream.latest()["k"])
+            assert later["mode"] == "stopped"  # a new pose does not start the chair
             assert not [c for c in browser.console if c.startswith("exception")], browser.console
 
     asyncio.run(drive())
     assert proc.poll() is None  # the daemon is still running, stopped
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="chromium is not installed (apt-get install chromium)")
+def test_the_page_says_when_the_daemon_is_away_and_when_it_is_back(live_daemon: LiveDaemon, tmp_path: Path) -> None:
+    """The daemon's socket goes away and comes back (a restart): the page says so, then draws again."""
+    from wheelchaird.control import ControlServer
+
+    assert CHROMIUM is not None
+    with view_process(live_daemon.socket, tmp_path) as view:
+
+        async def drive() -> None:
+            async with Browser(CHROMIUM, tmp_path / "profile") as browser:
+                await browser.goto(view.url)
+                await browser.wait_for("document.getElementById('link').textContent === 'Connected'")
+                k0 = await browser.wait_for("wheelchairView.status && wheelchairView.status.k")
+                live_daemon.server.close()
+                away = await browser.wait_for(
+                    "(() => { const t = document.getElementById('link').textContent;"
+                    " return t.includes('not answering') && t; })()")
+                assert "The chair's daemon is not answering: reconnecting" in away
+                assert (await browser.eval("document.getElementById('mode').textContent")).startswith("Last known:")
+                assert not await browser.eval("document.getElementById('stop').hidden")  # STOP stays
+                again = ControlServer(live_daemon.server.settings, live_daemon.run.daemon.handle)
+                again.start()
+                live_daemon.run.daemon.on_publish = again.publish
+                live_daemon.server = again  # closed by the fixture
+                back = await browser.wait_for(
+                    "(() => { const t = document.getElementById('link').textContent;"
+                    " return t.startsWith('Connected') && t; })()", timeout_s=20)
+                assert back == "Connected (the daemon restarted)"
+                await browser.wait_for(f"wheelchairView.status.k > {k0 + 1}")  # frames again
+                assert not (await browser.eval("document.getElementById('mode').textContent")).startswith("Last")
+                assert not [c for c in browser.console if c.startswith("exception")], browser.console
+
+        asyncio.run(drive())
+    assert view.proc.returncode == 0, view.stderr

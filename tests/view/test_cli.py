@@ -2,13 +2,18 @@
 
 from __future__ import annotations
 
+import json
 import os
+import re
 import stat
+import threading
+import urllib.error
+import urllib.request
 from pathlib import Path
 
 import pytest
 
-
+from tests.view.conftest import LiveDaemon, view_process
 from wheelchaird.view.access import matches, write_token
 from wheelchaird.view.cli import main
 from wheelchaird.view.settings import ViewSettings, is_loopback, parse_listen
@@ -65,36 +70,16 @@ def test_wheelchaird_view_needs_emulate_and_real_time(capsys: pytest.CaptureFixt
     assert "real time" in capsys.readouterr().err
 
 
-def test_the_command_prints_its_url_and_serves_the_daemon(live_daemon: object, tmp_path: Path) -> None:
+def test_the_command_prints_its_url_and_serves_the_daemon(live_daemon: LiveDaemon, tmp_path: Path) -> None:
     """`wheelchair-view` as a process: the URL with the token, the token file, a goto that reaches the daemon."""
-    import json
-    import re
-    import signal
-    import socket
-    import subprocess
-    import sys
-    import urllib.error
-    import urllib.request
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    token_file = tmp_path / "view" / "token"
-    daemon = live_daemon.run.daemon  # type: ignore[attr-defined]
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "wheelchaird.view.cli", "--socket", live_daemon.socket,  # type: ignore[attr-defined]
-         "--listen", f"127.0.0.1:{port}", "--token-file", str(token_file), "--log-level", "warning"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )
-    try:
-        assert proc.stdout is not None
-        line = proc.stdout.readline()
-        match = re.search(r"is at http://127\.0\.0\.1:(\d+)/\?token=(\S+)", line)
-        assert match and int(match.group(1)) == port, line
+    daemon = live_daemon.run.daemon
+    with view_process(live_daemon.socket, tmp_path) as view:
+        match = re.search(r"http://127\.0\.0\.1:(\d+)/\?token=(\S+)", view.url)
+        assert match and int(match.group(1)) == view.port, view.url
         token = match.group(2)
-        assert token_file.read_text().strip() == token
-        assert stat.S_IMODE(os.stat(token_file).st_mode) == 0o640
-        base = f"http://127.0.0.1:{port}"
+        assert view.token_file.read_text().strip() == token
+        assert stat.S_IMODE(os.stat(view.token_file).st_mode) == 0o640
+        base = f"http://127.0.0.1:{view.port}"
         with urllib.request.urlopen(base + "/", timeout=10) as page:
             assert b'id="stop"' in page.read()
         request = urllib.request.Request(base + "/api/goto", data=json.dumps({"x": 2.0, "y": -1.0}).encode(),
@@ -106,12 +91,7 @@ def test_the_command_prints_its_url_and_serves_the_daemon(live_daemon: object, t
                 break
             except urllib.error.HTTPError as err:
                 assert err.code == 503, err.read()
-                import time
-
-                time.sleep(0.1)
+                threading.Event().wait(0.1)
         assert daemon.modes.goal == (2.0, -1.0)
-    finally:
-        proc.send_signal(signal.SIGTERM)
-        out, err = proc.communicate(timeout=20)
-    assert proc.returncode == 0, err
-    assert "Traceback" not in err
+    assert view.proc.returncode == 0, view.stderr
+    assert "Traceback" not in view.stderr

@@ -165,6 +165,7 @@
     try {
       const r = await fetch("/api/" + cmd, { method: "POST", headers, body: JSON.stringify(body || {}) });
       const reply = await r.json();
+      state.lastReply = { cmd, status: r.status, reply };
       $("message").textContent = reply.ok ? "" : (reply.error || `${cmd} refused`);
       return reply;
     } catch (err) {
