@@ -206,10 +206,11 @@ def _emulate(config: DaemonConfig, args: argparse.Namespace) -> int:
     from wheelchaird.emulate import EmulatedRun
 
     view = None
+    made: list[Path] = []  # temporary directories of the bench with a screen, removed at the end
     if args.view:
         from wheelchaird.view.beside import socket_for_bench, start_view
 
-        socket = socket_for_bench(config.control.socket, args.socket)
+        socket = socket_for_bench(config.control.socket, args.socket, made)
         config = config.model_copy(update={"control": config.control.model_copy(update={"socket": socket})})
     # a bad scenario stops here; with a screen the terminal gets its URL, not a live status line
     run = EmulatedRun(config, args.scenario, fast=args.fast, status_out=None if args.view else sys.stdout)
@@ -234,14 +235,14 @@ def _emulate(config: DaemonConfig, args: argparse.Namespace) -> int:
     try:
         run.begin()
         if args.view:
-            view = start_view(config.control.socket, args.view)
+            view = start_view(config.control.socket, args.view, made)
         outcome = run.run(stay=bool(args.view))
     finally:
         run.finish()
-        if view is not None:
+        if args.view:
             from wheelchaird.view.beside import stop_view
 
-            stop_view(view)
+            stop_view(view, made)
         if server is not None:
             server.close()
         if telemetry is not None:
