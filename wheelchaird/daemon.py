@@ -829,9 +829,10 @@ class Daemon:
         if walls is not None and len(walls):
             known.append(walls[np.hypot(walls[:, 0], walls[:, 1]) < GOVERNOR_WALLS_M])
         points = np.concatenate(known)
+        moving = self.governor.previous  # what the wheels are ramping to: the last command passed
         result = self.governor.apply(wish[0], wish[1], sensed.ranges, points, seen.explained, sensed.fired)
         result, escaped = self.escape.apply(
-            result, sensed.ranges, points, plan.seek_phi_rad, loc.sure, seen.explained, sensed.fired
+            result, sensed.ranges, points, plan.seek_phi_rad, loc.sure, seen.explained, sensed.fired, moving
         )
         if escaped and self.router is not None:
             self.router.replan()

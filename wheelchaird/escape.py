@@ -52,8 +52,13 @@ class Escape:
 
     def apply(self, result: GovernorResult, ranges: Sequence[float | None], points: np.ndarray,
               phi: float, sure: bool, explained: Sequence[bool] | None = None,
-              fired: Sequence[SonarMount] | None = None) -> tuple[GovernorResult, bool]:
-        """The command to send instead of the governor's `result` (and whether it is an escape)."""
+              fired: Sequence[SonarMount] | None = None,
+              moving: tuple[float, float] = (0.0, 0.0)) -> tuple[GovernorResult, bool]:
+        """The command to send instead of the governor's `result` (and whether it is an escape).
+
+        `moving`: the command the wheels are ramping to (the last one the governor passed). The
+        refusal of this cycle's wish reset the governor's ramp to rest; each move is judged from
+        the real motion instead (two door runs collided reversing an escape turn judged from rest)."""
         refused = result.stopped and result.reason is not None and result.reason.startswith("obstacle")
         if not refused:
             self.refused_cycles = 0
@@ -72,10 +77,12 @@ class Escape:
             order.insert(0, self._pick)
         for pick in order:
             left, right = moves[pick]
+            self.governor.reset(*moving)
             tried = self.governor.apply(left, right, ranges, points, explained, fired)
             if not tried.stopped:
                 self._pick = pick
                 log.info("escape", left_m_s=tried.left_m_s, right_m_s=tried.right_m_s,
                          after_cycles=self.refused_cycles)
                 return dataclasses.replace(tried, reason=f"escape after {self.refused_cycles} refused cycles"), True
+        self.governor.reset()  # nothing sent but the refusal's zero
         return result, False

@@ -54,3 +54,37 @@ def test_the_move_that_got_through_is_tried_first_next_time() -> None:
     esc.governor.reset()
     again, _ = esc.apply(REFUSED, FAR, np.zeros((0, 2)), 0.5, sure=True)
     assert again.left_m_s == again.right_m_s > 0  # still the creep, though the turn is free now
+
+
+def test_each_move_is_judged_from_the_motion_the_wheels_are_in_not_from_rest() -> None:
+    """The refusal of this cycle's wish resets the governor's ramp to rest; an escape tried while
+    the last escape turn still drives the wheels must be judged from that turn (two door runs,
+    door090-along-partition-n 5003 and -s 5012, collided reversing a 0.1 m/s turn judged from rest)."""
+    governor = Governor(GovernorSettings(), FOOTPRINT, 0.56, SONARS)
+    esc = Escape(governor)
+    none = np.zeros((0, 2))
+    for _ in range(2):
+        esc.apply(REFUSED, FAR, none, 0.5, sure=True)
+    turning = (-0.1, 0.1)  # the last escape turn, still what the board ramps to
+    seen: list[tuple[float, float]] = []
+    real_apply = governor.apply
+
+    def spy(*args: object, **kw: object) -> GovernorResult:
+        seen.append(governor.previous)
+        return real_apply(*args, **kw)  # type: ignore[arg-type]
+
+    governor.previous = (0.0, 0.0)  # what Governor._zero left after refusing this cycle's wish
+    governor.apply = spy  # type: ignore[method-assign]
+    moved, escaped = esc.apply(REFUSED, FAR, none, 0.5, sure=True, moving=turning)
+    assert escaped and seen and all(p == turning for p in seen)
+    # and a move that cannot be judged safe from that motion is refused: an obstacle just beyond
+    # the front-right corner meets the corner while a left turn reverses into a right one
+    corner = np.array([FOOTPRINT.front_x, -FOOTPRINT.width / 2])
+    angle = math.atan2(corner[1], corner[0]) - 0.12
+    point = np.hypot(*corner) * np.array([[math.cos(angle), math.sin(angle)]])
+    governor.apply = real_apply  # type: ignore[method-assign]
+    boxed = Escape(Governor(GovernorSettings(), FOOTPRINT, 0.56, SONARS))
+    for _ in range(3):
+        out, _ = boxed.apply(REFUSED, FAR, point, -0.5, sure=True, moving=turning)
+        assert not (out.left_m_s > 0 > out.right_m_s)  # never the right turn into the point
+    assert boxed.governor.previous in ((0.0, 0.0), (out.left_m_s, out.right_m_s))
