@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from wheelchaird.escape import Escape
+from tests.wheelchaird.governor_spy import ramp_starts
 from wheelchaird.governor import Footprint, Governor, GovernorResult, GovernorSettings, SonarMount
 
 FOOTPRINT = Footprint(length=1.1, width=0.65, axle_to_back=0.3)
@@ -66,15 +67,8 @@ def test_each_move_is_judged_from_the_motion_the_wheels_are_in_not_from_rest() -
     for _ in range(2):
         esc.apply(REFUSED, FAR, none, 0.5, sure=True)
     turning = (-0.1, 0.1)  # the last escape turn, still what the board ramps to
-    seen: list[tuple[float, float]] = []
     real_apply = governor.apply
-
-    def spy(*args: object, **kw: object) -> GovernorResult:
-        seen.append(governor.previous)
-        return real_apply(*args, **kw)  # type: ignore[arg-type]
-
-    governor.previous = (0.0, 0.0)  # what Governor._zero left after refusing this cycle's wish
-    governor.apply = spy  # type: ignore[method-assign]
+    seen = ramp_starts(governor)  # and the ramp at rest, as the refusal of this cycle's wish left it
     moved, escaped = esc.apply(REFUSED, FAR, none, 0.5, sure=True, moving=turning)
     assert escaped and seen and all(p == turning for p in seen)
     # and a move that cannot be judged safe from that motion is refused: an obstacle just beyond

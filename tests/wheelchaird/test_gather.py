@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from wheelchaird.gather import GATHER_AFTER, GATHER_SPEED_M_S, GatherTurn
+from tests.wheelchaird.governor_spy import ramp_starts
 from wheelchaird.governor import Footprint, Governor, GovernorResult, GovernorSettings, SonarMount
 
 FOOTPRINT = Footprint(length=1.1, width=0.65, axle_to_back=0.3)
@@ -100,15 +101,7 @@ def test_the_turn_is_checked_from_the_motion_the_wheels_are_in() -> None:
     for _ in range(GATHER_AFTER):
         turn, gathered = g.apply(STOPPED, True, STILL, 1.0, FAR, NONE, 0.3)
     assert gathered
-    seen: list[tuple[float, float]] = []
-    real_apply = governor.apply
-
-    def spy(*args: object, **kw: object) -> GovernorResult:
-        seen.append(governor.previous)
-        return real_apply(*args, **kw)  # type: ignore[arg-type]
-
-    governor.previous = (0.0, 0.0)  # what Governor._zero left after refusing this cycle's wish
-    governor.apply = spy  # type: ignore[method-assign]
+    seen = ramp_starts(governor)  # and the ramp at rest, as the refusal of this cycle's wish left it
     g.apply(STOPPED, True, (turn.left_m_s, turn.right_m_s), 1.0, FAR, NONE, 0.3)
     assert seen and seen[0] == (turn.left_m_s, turn.right_m_s)
 
