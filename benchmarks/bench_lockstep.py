@@ -261,9 +261,14 @@ def against(rev: str, args: argparse.Namespace) -> dict[str, tuple[float, float]
                                    capture_output=True, text=True).stdout.strip()
             cmd = [sys.executable, str(tree / "benchmarks" / "bench_lockstep.py"), *map(str, args.scenarios),
                    "--repeat", str(args.repeat), "--no-profile"]
-            for method in args.methods:
-                cmd += ["--method", method]
-            print(f"--- {rev} ({short}), from a worktree of it:")
+            script = (tree / "benchmarks" / "bench_lockstep.py").read_text()
+            if "--method" in script:
+                for method in args.methods:
+                    cmd += ["--method", method]
+                print(f"--- {rev} ({short}), from a worktree of it:")
+            else:
+                # Older than the particle filter: one localiser, its default; compared with each method here.
+                print(f"--- {rev} ({short}), from a worktree of it (no --method there: its default localiser):")
             out = subprocess.run(cmd, cwd=tree, env={**os.environ, "PYTHONPATH": str(tree)},
                                  capture_output=True, text=True)
             print(out.stdout.rstrip())
