@@ -3,6 +3,7 @@ resampling, the calibration file, and the filter itself on a known room."""
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 from pathlib import Path
@@ -123,7 +124,7 @@ def test_the_table_hears_walls_head_on_not_at_glancing_incidence_and_corners_fro
 def test_the_mixture_peaks_at_the_maps_range_and_never_kills_a_particle_for_one_short_echo() -> None:
     params = PfParams()
     beam = BeamModel(params, np.array([3.0]))
-    predicted = np.array([[1.5], [1.0], [np.inf]])
+    predicted = np.array([[1.5, 1.0, np.inf]])  # one sensor (a row), three particles
     right = beam.evaluate(np.array([1.5]), predicted)
     assert right.log_p[0] > right.log_p[1] and right.log_p[0] > right.log_p[2]
     assert list(right.explained) == [1, 0, 0] and right.echoes == 1
@@ -146,6 +147,24 @@ def test_low_variance_resampling_keeps_the_weights_law() -> None:
     # systematic sampling: every particle is drawn floor(m w) or ceil(m w) times
     assert np.all(np.abs(counts - m * w) < 1.0 + 1e-9)
     assert counts.sum() == m
+
+
+def test_the_systematic_draw_is_each_pointers_first_particle_past_it() -> None:
+    """The draw searched from the particles' side picks, for every pointer, what searching the pointer would."""
+    for seed in range(200):
+        rng = np.random.default_rng(seed)
+        n_w, m = int(rng.integers(1, 400)), int(rng.integers(1, 2500))
+        w = rng.random(n_w) ** int(rng.integers(1, 6))
+        w[rng.random(n_w) < 0.2] = 0.0  # particles that can never be drawn
+        w[-1] += 1e-12
+        w /= w.sum()
+        twin = copy.deepcopy(rng)
+        got = low_variance_indices(w, m, rng)
+        pointers = (twin.random() + np.arange(m)) / m
+        cumulative = np.cumsum(w)
+        cumulative[-1] = 1.0
+        want = np.minimum(np.searchsorted(cumulative, pointers, side="right"), n_w - 1)
+        assert np.array_equal(got, want)
 
 
 def test_kld_sampling_asks_for_more_particles_the_more_bins_the_cloud_covers() -> None:
@@ -182,6 +201,28 @@ def test_a_state_directory_that_cannot_be_written_is_a_warning_not_a_crash(tmp_p
     with capture_logs() as logs:
         assert not save_calibration(blocker / "sub", Calibration(1.0, 1.0, 1.0, 0.01, 0.01, 0.01))
     assert logs and logs[0]["log_level"] == "warning"
+
+
+@pytest.mark.filterwarnings("ignore:invalid value encountered in cast")  # the NaN heading's bin
+def test_one_sweep_reads_what_each_sensor_alone_would_and_off_the_grid_is_silent_and_not_free(room_table) -> None:
+    rng = np.random.default_rng(8)
+    n = 400
+    x, y = rng.uniform(-1.0, 7.0, n), rng.uniform(-1.0, 5.0, n)  # some off the grid, some in the table
+    th = rng.uniform(-math.pi, math.pi, n)
+    x[:3], y[:3], th[:3] = (math.nan, 1e300, 2.0), (1.0, 1.0, -math.inf), (0.0, 0.5, math.nan)
+    mounts = np.array([[s.x, s.y, s.theta] for s in CHAIR.sensors])
+    heard, free = room_table.sweep(x, y, th, mounts)
+    assert heard.shape == (len(mounts), n) and free.shape == (n,)
+    c, sn = np.cos(th), np.sin(th)
+    for i, (mx, my, mt) in enumerate(mounts):
+        alone = room_table.expected(x + mx * c - my * sn, y + mx * sn + my * c, th + mt)
+        assert np.array_equal(heard[i], alone)
+    assert np.array_equal(free, room_table.is_free(x, y))
+    on = (x > 0.05) & (x < 5.95) & (y > 0.05) & (y < 3.95) & ~((x > 3.55) & (x < 4.45) & (y > 2.55) & (y < 3.15))
+    assert np.all(free[on]) and not np.any(free[3:][(x[3:] < -0.2) | (y[3:] < -0.2)])
+    assert not np.any(free[:3]) and np.all(np.isinf(heard[:, :3]))  # NaN or huge: off the grid, silent
+    far = np.full(4, 50.0)
+    assert np.all(np.isinf(room_table.expected(far, far, np.array([0.0, 1.0, 2.0, 3.0]))))
 
 
 # -- the filter --------------------------------------------------------------------------------
@@ -262,6 +303,60 @@ def test_a_parked_filter_does_not_shrink_on_the_same_echoes(room_table) -> None:
         pf.predict(0.0, 0.0, 1.0)
         pf.update(sweep)
     assert np.allclose(pf.cov, cov)
+
+
+def test_the_estimate_is_kept_only_until_the_cloud_changes(room_table) -> None:
+    surfaces = build_surfaces([((s[0], s[1]), (s[2], s[3]), "w") for s in ROOM.segments()])
+    rng = np.random.default_rng(9)
+    pf = _filter(room_table)
+    pf.reset((2.0, 2.0, 0.0), sd_xy_m=0.2, sd_theta_rad=0.1)
+
+    def fresh() -> tuple[np.ndarray, np.ndarray, Calibration]:
+        """The estimate computed from the cloud as it is now, with nothing kept."""
+        pf._changed()
+        return pf.pose, pf.cov, pf.calibration
+
+    for step in range(6):
+        pose, cov, calib = pf.pose, pf.cov, pf.calibration
+        assert pf.pose is not pose and pf.cov is not cov  # copies: a caller cannot write into what is kept
+        pose[:] = cov[:] = 0.0
+        assert np.array_equal(pf.pose, fresh()[0]) and np.array_equal(pf.cov, fresh()[1])
+        assert pf.calibration == fresh()[2] == calib
+        before = pf.pose
+        pf.predict(0.2, 0.25, 1.0)  # moved: a new estimate
+        assert not np.array_equal(pf.pose, before) and np.array_equal(pf.pose, fresh()[0])
+        pf.update(_sweep(surfaces, (2.0 + 0.2 * step, 2.0, 0.0), rng))
+        assert np.array_equal(pf.pose, fresh()[0]) and np.array_equal(pf.cov, fresh()[1])
+        assert pf.calibration == fresh()[2]
+    pf.reset((3.0, 1.0, 1.0), sd_xy_m=0.01, sd_theta_rad=0.01)
+    assert np.allclose(pf.pose, [3.0, 1.0, 1.0], atol=0.01)
+    pf.weights[:] = 0.0  # written from outside: read again from the cloud
+    pf.weights[0] = 1.0
+    assert np.array_equal(pf.pose, pf.particles[0, :3])
+
+
+def test_kld_resampling_sizes_the_cloud_by_the_bins_of_the_particles_it_draws(room_table) -> None:
+    """The filter bins the cloud once and follows the draw; binning each drawn particle gives the same count."""
+    params = PfParams(min_particles=50, max_particles=3000)
+    for seed, spread in ((1, 0.03), (2, 0.06), (3, 0.12)):
+        pf = ParticleFilter(params.model_copy(update={"seed": seed}), CHAIR, ROOM, table=room_table)
+        pf.reset((3.0, 2.0, 0.5), sd_xy_m=spread, sd_theta_rad=spread)
+        w = np.random.default_rng(seed).random(pf.count) ** 4
+        pf.weights = w / w.sum()
+        cloud, weights = pf.particles.copy(), pf.weights.copy()
+        rng = copy.deepcopy(pf.rng)  # the filter's own next draws
+        drawn = cloud[rng.permutation(low_variance_indices(weights, params.max_particles, rng))]
+        bins = np.stack([np.floor(drawn[:, X] / params.kld_bin_xy_m), np.floor(drawn[:, Y] / params.kld_bin_xy_m),
+                         np.floor(((drawn[:, TH] + np.pi) % (2 * np.pi)) / params.kld_bin_theta_rad)], axis=1)
+        want = params.max_particles
+        for size in range(1, params.max_particles + 1):
+            seen = len(np.unique(bins[:size], axis=0))
+            if size >= max(kld_count(seen, params.kld_error), params.min_particles):
+                want = size
+                break
+        pf._resample()
+        assert pf.count == want
+        assert params.min_particles <= want < params.max_particles  # neither bound decided it
 
 
 def test_make_estimator_builds_the_filter_with_the_saved_calibration(tmp_path: Path) -> None:

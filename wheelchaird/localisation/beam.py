@@ -36,31 +36,53 @@ class BeamLikelihood:
 
 
 class BeamModel:
-    """The mixture of the module doc with the filter's own parameters."""
+    """The mixture of the module doc with the filter's own parameters.
+
+    `evaluate` runs once a sweep over every particle: it is written as few array
+    operations as the mixture allows, each in place where it can be (the cloud
+    is a few hundred particles, so numpy's cost per call, not per element,
+    dominates), with the same arithmetic, term by term, as the formulas above.
+    """
 
     def __init__(self, params: PfParams, max_range_m: np.ndarray) -> None:
         self.p = params
         self.max_range_m = np.asarray(max_range_m, dtype=float)  # (S,) per sensor
         self._norm = 1.0 / (params.sigma_m * math.sqrt(2.0 * math.pi))
+        self._r_max = self.max_range_m[:, None]  # a column: a row of `expected` is a sensor
+        lam = params.lambda_short_per_m
+        self._no_surface_den = 1.0 - math.exp(-lam * float(self.max_range_m.max(initial=0.0)))
 
     def evaluate(self, z: np.ndarray, expected: np.ndarray) -> BeamLikelihood:
-        """z: (S,) readings, NaN = no echo; expected: (N, S) predicted ranges, inf = none."""
+        """z: (S,) readings, NaN = no echo; expected: (S, N) predicted ranges, a row a sensor, inf = none."""
         p = self.p
-        has = np.isfinite(z)
-        zr = np.where(has, z, 0.0)[None, :]
-        predicted = expected < self.max_range_m[None, :]
-        # a sensor inside a wall (a particle in the furniture) predicts 0: keep the short term finite
-        zs = np.maximum(np.where(predicted, expected, self.max_range_m[None, :]), MIN_RANGE_M)
-        r_max = self.max_range_m[None, :]
         lam = p.lambda_short_per_m
-        hit = p.z_hit * self._norm * np.exp(-0.5 * ((zr - zs) / p.sigma_m) ** 2)
-        short = np.where(zr < zs, p.z_short * lam * np.exp(-lam * zr) / (1.0 - np.exp(-lam * zs)), 0.0)
+        r_max = self._r_max
+        z = np.asarray(z, dtype=float)[:, None]
+        has = np.isfinite(z)
+        zr = np.where(has, z, 0.0)
+        predicted = expected < r_max
+        # where nothing is predicted the range is the sensor's cap; a sensor inside a wall (a particle
+        # in the furniture) predicts 0: keep the short term finite. fmin: a NaN prediction is no echo.
+        zs = np.fmin(expected, r_max)
+        np.maximum(zs, MIN_RANGE_M, out=zs)
+        diff = zr - zs
+        hit = diff / p.sigma_m
+        np.square(hit, out=hit)
+        hit *= -0.5
+        np.exp(hit, out=hit)
+        hit *= p.z_hit * self._norm
+        short = np.multiply(zs, -lam)
+        np.exp(short, out=short)
+        np.subtract(1.0, short, out=short)
+        np.divide(p.z_short * lam * np.exp(-lam * zr), short, out=short)
+        hit += np.where(zr < zs, short, 0.0)
         rand = p.z_rand / r_max
-        with_echo = (1.0 - p.p_lost) * (hit + short + rand)
-        no_surface = p.p_unmapped * (lam * np.exp(-lam * zr) / (1.0 - math.exp(-lam * float(r_max.max()))) * p.z_short
-                                     + rand)
-        echo_p = np.where(predicted, with_echo, no_surface)
-        lost_p = np.where(predicted, p.p_lost, 1.0 - p.p_unmapped)
-        prob = np.where(has[None, :], echo_p, lost_p)
-        explained = (has[None, :] & predicted & (np.abs(zr - zs) <= EXPLAINED_SIGMAS * p.sigma_m)).sum(axis=1)
-        return BeamLikelihood(np.log(prob).sum(axis=1), explained, int(has.sum()))
+        hit += rand
+        hit *= 1.0 - p.p_lost  # the echo's density where the map predicts a surface
+        no_surface = p.p_unmapped * (lam * np.exp(-lam * zr) / self._no_surface_den * p.z_short + rand)
+        # an echo: its density; no echo: lost where a surface is predicted, else heard nothing rightly
+        prob = np.where(predicted, np.where(has, hit, p.p_lost), np.where(has, no_surface, 1.0 - p.p_unmapped))
+        near = np.abs(diff, out=diff) <= np.where(has, EXPLAINED_SIGMAS * p.sigma_m, -1.0)
+        near &= predicted
+        # summed sensor by sensor in their order (row after row), as a sum along a particle's row would be
+        return BeamLikelihood(np.log(prob, out=prob).sum(axis=0), near.sum(axis=0), int(has.sum()))

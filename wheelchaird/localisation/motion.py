@@ -27,14 +27,30 @@ def sample_motion(particles: np.ndarray, v_left_m_s: float, v_right_m_s: float, 
     noise = rng.standard_normal((n, 2))
     sd_l = params.odometry_sd_rel * abs(base_l) + params.odometry_sd_abs_m * (base_l != 0.0)
     sd_r = params.odometry_sd_rel * abs(base_r) + params.odometry_sd_abs_m * (base_r != 0.0)
-    dl = base_l * particles[:, SL] + sd_l * noise[:, 0]
-    dr = base_r * particles[:, SR] + sd_r * noise[:, 1]
-    ds = 0.5 * (dl + dr)
-    dth = (dr - dl) / (track_m * particles[:, ST])
-    mid = particles[:, TH] + 0.5 * dth
-    particles[:, X] += ds * np.cos(mid)
-    particles[:, Y] += ds * np.sin(mid)
-    particles[:, TH] = (particles[:, TH] + dth + np.pi) % (2.0 * np.pi) - np.pi
+    # both wheels at once: column 0 the left wheel's travel, column 1 the right's
+    wheels = particles[:, SL:SR + 1] * np.array([base_l, base_r])
+    noise *= np.array([sd_l, sd_r])
+    wheels += noise
+    dl, dr = wheels[:, 0], wheels[:, 1]
+    ds = dl + dr
+    ds *= 0.5
+    dth = np.subtract(dr, dl)
+    dth /= track_m * particles[:, ST]
+    mid = 0.5 * dth
+    mid += particles[:, TH]
+    heading = np.cos(mid)
+    heading *= ds
+    particles[:, X] += heading
+    np.sin(mid, out=heading)
+    heading *= ds
+    particles[:, Y] += heading
+    dth += particles[:, TH]
+    dth += np.pi
+    np.remainder(dth, 2.0 * np.pi, out=dth)
+    dth -= np.pi
+    particles[:, TH] = dth
     travel = 0.5 * (abs(base_l) + abs(base_r))
     if travel > 0.0 and params.scale_walk_sd > 0.0:
-        particles[:, SL:ST + 1] += params.scale_walk_sd * np.sqrt(travel) * rng.standard_normal((n, 3))
+        walk = rng.standard_normal((n, 3))
+        walk *= params.scale_walk_sd * np.sqrt(travel)
+        particles[:, SL:ST + 1] += walk

@@ -22,6 +22,12 @@ A chair standing still hears the same echoes again: feeding them again would
 shrink the cloud on the same evidence every cycle, so a sweep is weighed only
 after the chair moved `UPDATE_MIN_M` or turned `UPDATE_MIN_RAD` since the
 last one (or after a reset).
+
+The cycle reads the estimate several times (pose, cov, confidence, the
+calibration for the telemetry and the status): each is computed once per
+change of the cloud and kept until the next predict, update, resample or
+reset. Reading `particles` or `weights` from outside drops what is kept, so a
+caller that writes into them is answered from the changed cloud.
 """
 
 from __future__ import annotations
@@ -71,11 +77,17 @@ def kld_count(bins: np.ndarray | int, error: float, z: float = _Z99) -> np.ndarr
 
 
 def low_variance_indices(weights: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
-    """n indices drawn by the low-variance (systematic) sampler: one random offset, n evenly spaced pointers."""
+    """n indices drawn by the low-variance (systematic) sampler: one random offset, n evenly spaced pointers.
+
+    Pointer k draws the first particle whose cumulative weight exceeds it (the last one past the end);
+    found from the particles' side, where each cumulative weight ends its run of pointers, which is
+    a search of the N weights among the n pointers rather than of every pointer among the weights."""
     positions = (rng.random() + np.arange(n)) / n
     cumulative = np.cumsum(weights)
     cumulative[-1] = 1.0
-    return np.minimum(np.searchsorted(cumulative, positions, side="right"), len(weights) - 1)
+    ends = np.searchsorted(positions, cumulative, side="left")  # pointers below each cumulative weight
+    ends[-1] = n
+    return np.repeat(np.arange(len(weights)), np.diff(ends, prepend=0))
 
 
 class ParticleFilter(Estimator):
@@ -120,10 +132,44 @@ class ParticleFilter(Estimator):
         self._moved_m = 0.0
         self._turned_rad = 0.0
         self._fresh = True
-        self.particles = np.zeros((params.max_particles, 6))
-        self.weights = np.full(params.max_particles, 1.0 / params.max_particles)
-        self._draw_scales(self.particles)
+        self._pose: np.ndarray | None = None
+        self._cov: np.ndarray | None = None
+        self._calibration: Calibration | None = None
+        self._particles = np.zeros((params.max_particles, 6))
+        self._weights = np.full(params.max_particles, 1.0 / params.max_particles)
+        self._draw_scales(self._particles)
+        # the covariance's floor: the map table resolves no finer than its cell and bearing bin, nor
+        # can the cloud; the variance of a uniform quantisation error (step^2 / 12) of each
+        cell, step = self.table.geometry.cell_m, 2.0 * math.pi / BINS
+        self._quantisation = np.diag([cell * cell / 12.0, cell * cell / 12.0, step * step / 12.0])
         self.reset((0.0, 0.0, 0.0))
+
+    # -- the cloud, and what is kept of it until it changes ---------------------------------------
+    @property
+    def particles(self) -> np.ndarray:
+        """The cloud (N, 6): x, y, theta, s_left, s_right, s_track (see the module doc)."""
+        self._changed()  # the caller may write into it
+        return self._particles
+
+    @particles.setter
+    def particles(self, value: np.ndarray) -> None:
+        self._particles = value
+        self._changed()
+
+    @property
+    def weights(self) -> np.ndarray:
+        """The particles' normalised weights (N,)."""
+        self._changed()
+        return self._weights
+
+    @weights.setter
+    def weights(self, value: np.ndarray) -> None:
+        self._weights = value
+        self._changed()
+
+    def _changed(self) -> None:
+        self._pose = self._cov = None
+        self._calibration = None
 
     # -- the interface --------------------------------------------------------------------------
     def reset(self, pose: Sequence[float], sd_xy_m: float | None = None, sd_theta_rad: float | None = None) -> None:
@@ -131,10 +177,10 @@ class ParticleFilter(Estimator):
         sd_xy = self.sd_xy_m if sd_xy_m is None else float(sd_xy_m)
         sd_th = self.sd_theta_rad if sd_theta_rad is None else float(sd_theta_rad)
         n = self.params.max_particles
-        old = self.particles
+        old = self._particles
         fresh = np.zeros((n, 6))
         # The calibration is the chair's, not the pose's: the new cloud draws it from the old one.
-        fresh[:, SL:] = old[low_variance_indices(self.weights, n, self.rng), SL:]
+        fresh[:, SL:] = old[low_variance_indices(self._weights, n, self.rng), SL:]
         x, y, th = (float(v) for v in pose)
         fresh[:, X] = x + sd_xy * self.rng.standard_normal(n)
         fresh[:, Y] = y + sd_xy * self.rng.standard_normal(n)
@@ -150,8 +196,9 @@ class ParticleFilter(Estimator):
             bad = ~self.table.is_free(fresh[:, X], fresh[:, Y])
             fresh[bad, X], fresh[bad, Y] = x, y
         fresh[:, TH] = (fresh[:, TH] + np.pi) % (2.0 * np.pi) - np.pi
-        self.particles = fresh
-        self.weights = np.full(n, 1.0 / n)
+        self._particles = fresh
+        self._weights = np.full(n, 1.0 / n)
+        self._changed()
         self._watch.clear()
         self._w_slow = self._w_fast = None
         self._fresh = True
@@ -160,7 +207,8 @@ class ParticleFilter(Estimator):
         """Move the cloud by one encoder step (measured wheel speeds over dt)."""
         if not (math.isfinite(v_left_m_s) and math.isfinite(v_right_m_s) and math.isfinite(dt_s)) or dt_s <= 0.0:
             return
-        sample_motion(self.particles, v_left_m_s, v_right_m_s, dt_s, self.track_m, self.params, self.rng)
+        sample_motion(self._particles, v_left_m_s, v_right_m_s, dt_s, self.track_m, self.params, self.rng)
+        self._changed()
         step = 0.5 * abs(v_left_m_s + v_right_m_s) * dt_s
         self.travel_m += step
         self._moved_m += step
@@ -177,52 +225,57 @@ class ParticleFilter(Estimator):
         for i, r in enumerate(list(ranges_m)[:s]):
             if r is not None and math.isfinite(float(r)):
                 z[i] = float(r)
-        p = self.particles
-        m = self.mounts
-        c, sn = np.cos(p[:, TH])[:, None], np.sin(p[:, TH])[:, None]
-        sx = p[:, X][:, None] + m[None, :, 0] * c - m[None, :, 1] * sn
-        sy = p[:, Y][:, None] + m[None, :, 0] * sn + m[None, :, 1] * c
-        expected = self.table.expected(sx, sy, p[:, TH][:, None] + m[None, :, 2])
+        p = self._particles
+        expected, free = self.table.sweep(p[:, X], p[:, Y], p[:, TH], self.mounts)
         lik = self.beam.evaluate(z, expected)
-        # never NaN: a particle the arithmetic cannot judge is an unlikely one, not a poisoned cloud
-        log_p = np.nan_to_num(self.params.likelihood_power * lik.log_p, nan=OFF_MAP_LOG, neginf=OFF_MAP_LOG)
-        log_p = np.where(self.table.is_free(p[:, X], p[:, Y]), log_p, log_p + OFF_MAP_LOG)
+        log_p = lik.log_p
+        log_p *= self.params.likelihood_power
+        if not math.isfinite(float(log_p.sum())):  # any NaN or inf in the cloud (never, or nearly)
+            # never NaN: a particle the arithmetic cannot judge is an unlikely one, not a poisoned cloud
+            log_p = np.nan_to_num(log_p, nan=OFF_MAP_LOG, neginf=OFF_MAP_LOG)
+        log_p = np.where(free, log_p, log_p + OFF_MAP_LOG)
         # The evidence of this sweep under the cloud (per sensor, geometric): for the recovery averages.
         top = float(log_p.max())
-        evidence = float(np.dot(self.weights, np.exp(log_p - top)))
+        evidence = float(np.dot(self._weights, np.exp(log_p - top)))
         per_sensor = math.exp((top + math.log(max(evidence, 1e-300))) / max(s, 1))
-        log_w = np.log(np.maximum(self.weights, 1e-300)) + log_p
+        log_w = np.maximum(self._weights, 1e-300)
+        np.log(log_w, out=log_w)
+        log_w += log_p
         log_w -= log_w.max()
-        w = np.exp(log_w)
-        self.weights = w / w.sum()
-        self._watch.append((lik.echoes, float(np.dot(self.weights, lik.explained))))
+        w = np.exp(log_w, out=log_w)
+        w /= w.sum()
+        self._weights = w
+        self._changed()
+        self._watch.append((lik.echoes, float(np.dot(w, lik.explained))))
         if self._w_slow is None or self._w_fast is None:
             self._w_slow = self._w_fast = per_sensor
         else:
             self._w_slow += self.params.alpha_slow * (per_sensor - self._w_slow)
             self._w_fast += self.params.alpha_fast * (per_sensor - self._w_fast)
         self.updates += 1
-        ess = 1.0 / float(np.sum(self.weights ** 2))
-        if ess < self.params.resample_ess * len(self.weights):
+        ess = 1.0 / float(np.sum(w ** 2))
+        if ess < self.params.resample_ess * len(w):
             self._resample()
 
     @property
     def pose(self) -> np.ndarray:
-        w, p = self.weights, self.particles
-        th = math.atan2(float(np.dot(w, np.sin(p[:, TH]))), float(np.dot(w, np.cos(p[:, TH]))))
-        return np.array([float(np.dot(w, p[:, X])), float(np.dot(w, p[:, Y])), th])
+        """The weighted mean of the cloud (circular for theta)."""
+        if self._pose is None:
+            w, p = self._weights, self._particles
+            th = math.atan2(float(np.dot(w, np.sin(p[:, TH]))), float(np.dot(w, np.cos(p[:, TH]))))
+            self._pose = np.array([float(np.dot(w, p[:, X])), float(np.dot(w, p[:, Y])), th])
+        return self._pose.copy()
 
     @property
     def cov(self) -> np.ndarray:
-        mean = self.pose
-        d = self.particles[:, :3] - mean
-        d[:, 2] = (d[:, 2] + np.pi) % (2.0 * np.pi) - np.pi
-        cov = (d * self.weights[:, None]).T @ d
-        # the map table resolves no finer than its cell and bearing bin, nor can the cloud: add the
-        # variance of a uniform quantisation error (step^2 / 12) of each
-        cell, step = self.table.geometry.cell_m, 2.0 * math.pi / BINS
-        cov += np.diag([cell * cell / 12.0, cell * cell / 12.0, step * step / 12.0])
-        return 0.5 * (cov + cov.T)
+        """The weighted covariance of the cloud about `pose`, floored by the map table's resolution."""
+        if self._cov is None:
+            d = self._particles[:, :3] - self.pose
+            d[:, 2] = (d[:, 2] + np.pi) % (2.0 * np.pi) - np.pi
+            cov = (d * self._weights[:, None]).T @ d
+            cov += self._quantisation
+            self._cov = 0.5 * (cov + cov.T)
+        return self._cov.copy()
 
     @property
     def suspect(self) -> bool:
@@ -239,10 +292,13 @@ class ParticleFilter(Estimator):
     @property
     def calibration(self) -> Calibration:
         """The cloud's weighted mean and SD of the left, right and track scale factors."""
-        w, s = self.weights, self.particles[:, SL:]
-        mean = w @ s
-        sd = np.sqrt(np.maximum(w @ (s - mean) ** 2, 0.0))
-        return Calibration(float(mean[0]), float(mean[1]), float(mean[2]), float(sd[0]), float(sd[1]), float(sd[2]))
+        if self._calibration is None:
+            w, s = self._weights, self._particles[:, SL:]
+            mean = w @ s
+            sd = np.sqrt(np.maximum(w @ (s - mean) ** 2, 0.0))
+            self._calibration = Calibration(float(mean[0]), float(mean[1]), float(mean[2]),
+                                            float(sd[0]), float(sd[1]), float(sd[2]))
+        return self._calibration
 
     @property
     def calibration_state(self) -> str:
@@ -257,7 +313,7 @@ class ParticleFilter(Estimator):
     @property
     def count(self) -> int:
         """Particles in the cloud now (KLD-sampling varies it)."""
-        return len(self.weights)
+        return len(self._weights)
 
     # -- inside -----------------------------------------------------------------------------------
     def _draw_scales(self, particles: np.ndarray) -> None:
@@ -275,19 +331,25 @@ class ParticleFilter(Estimator):
     def _resample(self) -> None:
         p = self.params
         rng = self.rng
+        cloud, weights, m = self._particles, self._weights, p.max_particles
         # KLD-sampling on a shuffled systematic draw: the smallest prefix whose occupied bins it covers.
-        drawn = self.particles[rng.permutation(low_variance_indices(self.weights, p.max_particles, rng))]
-        # one integer per (x, y, theta) bin: 2^21 bins a coordinate is 200 km at 0.1 m
-        bx = np.floor(drawn[:, X] / p.kld_bin_xy_m).astype(np.int64) & 0x1FFFFF
-        by = np.floor(drawn[:, Y] / p.kld_bin_xy_m).astype(np.int64) & 0x1FFFFF
-        bt = np.floor(((drawn[:, TH] + np.pi) % (2 * np.pi)) / p.kld_bin_theta_rad).astype(np.int64)
-        _, first = np.unique((bt << 42) | (by << 21) | bx, return_index=True)
+        # A drawn particle's bin is its parent's: the cloud's bins are labelled once, the draw follows.
+        # One integer per (x, y, theta) bin: 2^21 bins a coordinate is 200 km at 0.1 m.
+        bx = np.floor(cloud[:, X] / p.kld_bin_xy_m).astype(np.int64) & 0x1FFFFF
+        by = np.floor(cloud[:, Y] / p.kld_bin_xy_m).astype(np.int64) & 0x1FFFFF
+        bt = np.floor(((cloud[:, TH] + np.pi) % (2 * np.pi)) / p.kld_bin_theta_rad).astype(np.int64)
+        bins, label = np.unique((bt << 42) | (by << 21) | bx, return_inverse=True)
+        drawn = label.reshape(-1)[rng.permutation(low_variance_indices(weights, m, rng))]
+        first = np.full(len(bins), m)  # where each bin is first drawn (m: never)
+        np.minimum.at(first, drawn, np.arange(m))
         first.sort()
-        sizes = np.arange(1, p.max_particles + 1)
+        sizes = np.arange(1, m + 1)
         bins_seen = np.searchsorted(first, sizes, side="left")
-        enough = sizes >= np.maximum(kld_count(bins_seen, p.kld_error), p.min_particles)
-        n = int(sizes[np.argmax(enough)]) if enough.any() else p.max_particles
-        fresh = self.particles[low_variance_indices(self.weights, n, rng)].copy()
+        # the count each number of bins asks for, once per number rather than once per prefix
+        need = np.maximum(kld_count(np.arange(len(bins) + 1), p.kld_error), p.min_particles)
+        enough = sizes >= need[bins_seen]
+        n = int(sizes[np.argmax(enough)]) if enough.any() else m
+        fresh = cloud[low_variance_indices(weights, n, rng)]
         recover = 0
         if self._w_slow and self._w_fast is not None and p.max_recovery_share > 0.0:
             share = min(p.max_recovery_share, max(0.0, 1.0 - self._w_fast / (RECOVERY_RATIO * self._w_slow)))
@@ -301,5 +363,6 @@ class ParticleFilter(Estimator):
                 2 * np.pi) - np.pi
             log.debug("pf_recovery", particles=recover, w_fast=self._w_fast, w_slow=self._w_slow)
         self.last_recovered = recover
-        self.particles = fresh
-        self.weights = np.full(n, 1.0 / n)
+        self._particles = fresh
+        self._weights = np.full(n, 1.0 / n)
+        self._changed()

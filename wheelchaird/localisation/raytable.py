@@ -97,36 +97,94 @@ class RayTable:
     """Per grid cell and bearing bin, the range (mm) the filter's sonar cone hears there; and a free-space mask."""
 
     def __init__(self, ranges_mm: np.ndarray, free: np.ndarray, x0: float, y0: float, geometry: BeamGeometry) -> None:
-        self.ranges_mm = ranges_mm  # (ny, nx, BINS) uint16
-        self.free = free  # (ny, nx) bool: inside the map's outline and outside every known polygon
         self.x0 = float(x0)
         self.y0 = float(y0)
         self.geometry = geometry
         self.ny, self.nx = free.shape
-        self._flat = ranges_mm.reshape(-1)
+        # The lookups read a copy of the grid with one border cell all round that hears nothing and is
+        # not free: a point off the grid is clipped onto the border, which answers "off the grid"
+        # without a mask of its own. `ranges_mm` and `free` are views of the inside.
+        self._wide = self.nx + 2
+        padded = np.full((self.ny + 2, self._wide, BINS), NO_ECHO, dtype=np.uint16)
+        padded[1:-1, 1:-1] = ranges_mm
+        free_padded = np.zeros((self.ny + 2, self._wide), dtype=bool)
+        free_padded[1:-1, 1:-1] = free
+        self.ranges_mm = padded[1:-1, 1:-1]  # (ny, nx, BINS) uint16
+        self.free = free_padded[1:-1, 1:-1]  # (ny, nx) bool: inside the map's outline and outside every known polygon
+        self._flat = padded.reshape(-1)
+        self._free_flat = free_padded.reshape(-1)
+        # millimetres -> metres, NO_ECHO -> inf: one gather instead of a conversion and a mask
+        self._metres = np.arange(int(NO_ECHO) + 1, dtype=np.float64) * 0.001
+        self._metres[NO_ECHO] = np.inf
 
     # -- lookups (vectorised over particles x sensors) --------------------------------------------
-    def cells(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Flat cell index of each point and whether it lies on the grid at all."""
+    def _padded_cell(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Index (as float) of each point's cell in the bordered grid; a point off the grid (or NaN) is on the border."""
         cell = self.geometry.cell_m
-        ix = np.rint((x - self.x0) / cell).astype(np.int64)
-        iy = np.rint((y - self.y0) / cell).astype(np.int64)
-        on = (ix >= 0) & (ix < self.nx) & (iy >= 0) & (iy < self.ny)
-        return np.where(on, iy * self.nx + ix, 0), on
+        ix = np.subtract(x, self.x0)
+        np.divide(ix, cell, out=ix)
+        np.rint(ix, out=ix)
+        np.fmax(ix, -1.0, out=ix)  # fmax: NaN becomes the border too
+        np.fmin(ix, float(self.nx), out=ix)
+        iy = np.subtract(y, self.y0)
+        np.divide(iy, cell, out=iy)
+        np.rint(iy, out=iy)
+        np.fmax(iy, -1.0, out=iy)
+        np.fmin(iy, float(self.ny), out=iy)
+        iy *= float(self._wide)
+        iy += ix
+        iy += float(self._wide + 1)
+        return iy
 
     def expected(self, x: np.ndarray, y: np.ndarray, heading: np.ndarray) -> np.ndarray:
         """Range (m) a cone at (x, y) pointing along `heading` hears; inf for no echo or off the grid."""
-        flat, on = self.cells(x, y)
-        b = np.rint(heading / BIN_STEP_RAD).astype(np.int64) % BINS
-        mm = self._flat[flat * BINS + b]
-        out = mm.astype(np.float64) * 0.001
-        out[(mm == NO_ECHO) | ~on] = np.inf
-        return out
+        x, y, heading = np.broadcast_arrays(*(np.asarray(v, dtype=np.float64) for v in (x, y, heading)))
+        return self._heard(self._padded_cell(x, y), heading)
+
+    def sweep(self, x: np.ndarray, y: np.ndarray, theta: np.ndarray,
+              mounts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """For poses (N,) and sensor mounts (S, 3) in the chair's frame: the range each sensor's cone hears
+        (S, N: a row a sensor; inf for none) and whether each axle is free (N,), in one pass over the grid.
+
+        Sensor-major, so every operation runs along the particles (a few hundred), not along six sensors."""
+        n, s = len(x), len(mounts)
+        c = np.cos(theta)
+        sn = np.sin(theta)
+        # the sensors' positions, and in a last row the axle's own (its free-space test)
+        sx = np.empty((s + 1, n))
+        sy = np.empty((s + 1, n))
+        term = np.empty((s, n))
+        mx, my = mounts[:, 0:1], mounts[:, 1:2]
+        np.multiply(mx, c, out=term)
+        np.add(x, term, out=sx[:s])
+        np.multiply(my, sn, out=term)
+        np.subtract(sx[:s], term, out=sx[:s])
+        np.multiply(mx, sn, out=term)
+        np.add(y, term, out=sy[:s])
+        np.multiply(my, c, out=term)
+        np.add(sy[:s], term, out=sy[:s])
+        sx[s] = x
+        sy[s] = y
+        flat = self._padded_cell(sx, sy)
+        free = self._free_flat[flat[s].astype(np.intp)]
+        np.add(theta, mounts[:, 2:3], out=term)
+        return self._heard(flat[:s], term), free
+
+    def _heard(self, flat: np.ndarray, heading: np.ndarray) -> np.ndarray:
+        """Metres heard from bordered-grid cells `flat` (float indices) along `heading`."""
+        b = np.divide(heading, BIN_STEP_RAD)
+        np.rint(b, out=b)
+        bins = b.astype(np.intp)  # (a NaN heading belongs to a NaN position, which is on the border anyway)
+        bins %= BINS
+        index = flat.astype(np.intp)
+        index *= BINS
+        index += bins
+        return self._metres[self._flat[index]]
 
     def is_free(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Whether each point is a place the chair's axle can be (on the map, outside known furniture)."""
-        flat, on = self.cells(x, y)
-        return on & self.free.reshape(-1)[flat]
+        x, y = np.broadcast_arrays(np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64))
+        return self._free_flat[self._padded_cell(x, y).astype(np.intp)]
 
     # -- building ---------------------------------------------------------------------------------
     @staticmethod
