@@ -157,34 +157,55 @@ def cone_echo(
     0 when the circle's nearest point is inside the cone). Edge points echo at
     any incidence when `edge_echoes`. The nearest such candidate whose path
     from the apex no other surface crosses is the echo. Requires
-    half_angle < π/2.
+    half_angle < π/2. One cone of `cone_echoes`.
     """
-    c, s = math.cos(heading), math.sin(heading)
-    ch, sh = math.cos(half_angle), math.sin(half_angle)
-    # The two boundary rays: left (heading + half) and right (heading - half).
-    lx, ly = c * ch - s * sh, s * ch + c * sh
-    rx, ry = c * ch + s * sh, s * ch - c * sh
-    slope = sh / ch
-    range2 = max_range * max_range
-    cos2_spec = math.cos(specular_angle) ** 2
+    return cone_echoes(surfaces, [(apex_x, apex_y, heading, half_angle, max_range)], specular_angle, edge_echoes)[0]
 
-    # Inside the cone <=> left of the right ray and right of the left ray; for
-    # a point at p - apex = (ex, ey) both tests are linear in (ex, ey):
-    # ex * a + ey * b >= 0.
-    la, lb = slope * c + s, slope * s - c
-    ra, rb = slope * c - s, slope * s + c
+
+def cone_echoes(
+    surfaces: Surfaces,
+    cones: Sequence[tuple[float, float, float, float, float]],
+    specular_angle: float,
+    edge_echoes: bool = True,
+) -> list[Echo | None]:
+    """`cone_echo` of several cones ``(apex_x, apex_y, heading, half_angle, max_range)`` at once.
+
+    The surfaces are tested against all the cones in one pass of (cones x
+    surfaces) arrays, so a sweep of the sonars costs about what one cone
+    does. Every operation is elementwise (or one stacked 2x2 product per
+    cone, which numpy computes as it would for that cone alone), so each
+    answer is bit for bit the one cone's own.
+    """
+    k = len(cones)
+    if k == 0:
+        return []
+    cos2_spec = math.cos(specular_angle) ** 2
+    rows = []  # per cone: c, s, lx, ly, rx, ry, la, lb, ra, rb, range2
+    for apex_x, apex_y, heading, half_angle, max_range in cones:
+        c, s = math.cos(heading), math.sin(heading)
+        ch, sh = math.cos(half_angle), math.sin(half_angle)
+        # The two boundary rays: left (heading + half) and right (heading - half).
+        lx, ly = c * ch - s * sh, s * ch + c * sh
+        rx, ry = c * ch + s * sh, s * ch - c * sh
+        slope = sh / ch
+        # Inside the cone <=> left of the right ray and right of the left ray; for
+        # a point at p - apex = (ex, ey) both tests are linear in (ex, ey):
+        # ex * a + ey * b >= 0.
+        rows.append((c, s, lx, ly, rx, ry, slope * c + s, slope * s - c, slope * c - s, slope * s + c,
+                     max_range * max_range))
     # No division below can be by zero (numpy would warn): each denominator
     # that can vanish gets 1 added where it does, and the masks make that
     # value irrelevant.
-    if len(surfaces.x1):
-        # Both ends of every reflector relative to the apex, as (2, R) rows of
-        # x and y, and both cone tests at both ends by one product each.
-        apex = np.array([[apex_x], [apex_y]])
-        tests = np.array([[la, lb], [ra, rb]])
+    has_segments = len(surfaces.x1) > 0
+    if has_segments:
+        # Both ends of every reflector relative to each apex, as (K, 2, R) rows of
+        # x and y, and both cone tests at both ends by one (stacked) product each.
+        apex = np.array([[[cone[0]], [cone[1]]] for cone in cones])
+        tests = np.array([[[row[6], row[7]], [row[8], row[9]]] for row in rows])
         e1 = surfaces.p1 - apex
-        s1 = tests @ e1  # rows: left test, right test at p1
+        s1 = tests @ e1  # [:, 0] left test, [:, 1] right test at p1
         s2 = tests @ (surfaces.p2 - apex)
-        ex1, ey1 = e1[0], e1[1]
+        ex1, ey1 = e1[:, 0], e1[:, 1]
         # p(t) = p1 + t (p2 - p1) is inside the cone for t in [lo, hi].
         # With both ends outside the same boundary the "crossing" lies
         # outside [0, 1] (or is the negative test value itself when it is the
@@ -193,8 +214,8 @@ def cone_echo(
         crossing = s1 / (span + (span == 0.0))
         enter = (s1 < 0.0) * crossing
         leave = 1.0 - (s2 < 0.0) * (1.0 - crossing)
-        lo = np.fmax(np.fmax(enter[0], enter[1]), 0.0)
-        hi = np.fmin(np.fmin(leave[0], leave[1]), 1.0)
+        lo = np.fmax(np.fmax(enter[:, 0], enter[:, 1]), 0.0)
+        hi = np.fmin(np.fmin(leave[:, 0], leave[:, 1]), 1.0)
         dx, dy = surfaces.dx, surfaces.dy
         # The nearest point of the in-cone part: the foot of the perpendicular,
         # clamped (an edge point's foot is 0: the point itself).
@@ -210,10 +231,17 @@ def cone_echo(
         if edge_echoes:
             specular |= surfaces.diffuse
         in_cone = lo <= hi
+        range2 = np.array([[row[10]] for row in rows])
         heard = in_cone & (dist2 <= range2) & specular
-        seg_d = np.where(heard, dist2, np.inf)
+        seg_d_all = np.where(heard, dist2, np.inf)
     circ = surfaces.circles
-    if len(circ):
+    has_circles = len(circ) > 0
+    if has_circles:
+        apex_x = np.array([[cone[0]] for cone in cones])
+        apex_y = np.array([[cone[1]] for cone in cones])
+        half = np.array([[cone[3]] for cone in cones])
+        c = np.array([[row[0]] for row in rows])
+        s = np.array([[row[1]] for row in rows])
         vx = circ[:, 0] - apex_x
         vy = circ[:, 1] - apex_y
         r = circ[:, 2]
@@ -222,62 +250,74 @@ def cone_echo(
         across = vy * c - vx * s
         beta = np.abs(np.arctan2(across, along))
         gamma = np.arcsin(np.minimum(r / dc, 1.0))
-        inside_axis = beta <= half_angle
+        inside_axis = beta <= half
         # Circle straddling the cone's edge: the nearest in-cone point is on the
         # boundary ray on the circle's side.
-        ex = np.where(across >= 0, lx, rx)
-        ey = np.where(across >= 0, ly, ry)
+        left = across >= 0
+        ex = np.where(left, np.array([[row[2]] for row in rows]), np.array([[row[4]] for row in rows]))
+        ey = np.where(left, np.array([[row[3]] for row in rows]), np.array([[row[5]] for row in rows]))
         proj = vx * ex + vy * ey
         disc = r * r - (dc * dc - proj * proj)
-        edge_ok = (~inside_axis) & (beta - gamma <= half_angle) & (disc >= 0) & (proj > 0)
+        edge_ok = (~inside_axis) & (beta - gamma <= half) & (disc >= 0) & (proj > 0)
         root = np.sqrt(np.maximum(disc, 0.0))
         edge_dist = proj - root
         # Incidence at that point: ray e against the normal (q - centre) / r.
         edge_cos = np.abs((edge_dist * ex - vx) * ex + (edge_dist * ey - vy) * ey) / r
         dist = np.where(inside_axis, np.maximum(dc - r, 0.0), edge_dist)
-        cos_inc = np.where(inside_axis | (dc <= r), 1.0, np.minimum(edge_cos, 1.0))
+        cos_inc_all = np.where(inside_axis | (dc <= r), 1.0, np.minimum(edge_cos, 1.0))
         dist = np.where(dc <= r, 0.0, dist)
-        heard = (inside_axis | edge_ok | (dc <= r)) & (dist <= max_range)
-        heard &= cos_inc >= math.cos(specular_angle) - 1e-12
-        circ_d = np.where(heard, dist * dist, np.inf)
+        max_range = np.array([[cone[4]] for cone in cones])
+        heard_c = (inside_axis | edge_ok | (dc <= r)) & (dist <= max_range)
+        heard_c &= cos_inc_all >= math.cos(specular_angle) - 1e-12
+        circ_d_all = np.where(heard_c, dist * dist, np.inf)
         # The echo point, relative to the apex: towards the centre, or along the edge ray.
-        ux = np.where(inside_axis, vx / dc, ex)
-        uy = np.where(inside_axis, vy / dc, ey)
+        ux_all = np.where(inside_axis, vx / dc, ex)
+        uy_all = np.where(inside_axis, vy / dc, ey)
 
-    # Nearest candidate first; a candidate whose ray from the sensor is
-    # crossed by another surface is hidden behind it and dropped. Only a
+    # Per cone: nearest candidate first; a candidate whose ray from the sensor
+    # is crossed by another surface is hidden behind it and dropped. Only a
     # segment in the beam and nearer can cross that ray, and only one that is
     # not a candidate any more (silent, or itself hidden and dropped): a live
     # candidate nearer would have been taken first. That gate spares the
     # crossing test in the common case.
-    while True:
-        i_seg = int(seg_d.argmin()) if len(surfaces.x1) else -1
-        i_circ = int(circ_d.argmin()) if len(circ) else -1
-        d_seg = seg_d[i_seg] if i_seg >= 0 else math.inf
-        d_circ = circ_d[i_circ] if i_circ >= 0 else math.inf
-        if d_seg == math.inf and d_circ == math.inf:
-            return None
-        if d_seg <= d_circ:
-            px, py = float(qx[i_seg]), float(qy[i_seg])
-            blockers = in_cone & (dist2 < d_seg) & (seg_d == math.inf)
-            if _hidden(surfaces, ex1, ey1, blockers, px, py, i_seg, -1, apex_x, apex_y):
-                seg_d[i_seg] = math.inf
+    echoes: list[Echo | None] = []
+    for i, (apex_x, apex_y, *_) in enumerate(cones):
+        if has_segments:
+            seg_d, cone_in, cone_d2, cone_ex, cone_ey = seg_d_all[i], in_cone[i], dist2[i], ex1[i], ey1[i]
+        if has_circles:
+            circ_d, ux, uy, cos_inc = circ_d_all[i], ux_all[i], uy_all[i], cos_inc_all[i]
+        while True:
+            i_seg = int(seg_d.argmin()) if has_segments else -1
+            i_circ = int(circ_d.argmin()) if has_circles else -1
+            d_seg = seg_d[i_seg] if i_seg >= 0 else math.inf
+            d_circ = circ_d[i_circ] if i_circ >= 0 else math.inf
+            if d_seg == math.inf and d_circ == math.inf:
+                echoes.append(None)
+                break
+            if d_seg <= d_circ:
+                px, py = float(qx[i, i_seg]), float(qy[i, i_seg])
+                blockers = cone_in & (cone_d2 < d_seg) & (seg_d == math.inf)
+                if _hidden(surfaces, cone_ex, cone_ey, blockers, px, py, i_seg, -1, apex_x, apex_y):
+                    seg_d[i_seg] = math.inf
+                    continue
+                inc = 0.0
+                if d_seg > 0 and not surfaces.diffuse[i_seg]:
+                    inc = math.acos(min(1.0, math.sqrt(float(perp2[i, i_seg] / d_seg))))
+                echoes.append(Echo(math.sqrt(float(d_seg)), surfaces.reflector_names[i_seg], inc))
+                break
+            length = math.sqrt(float(d_circ))
+            px, py = length * float(ux[i_circ]), length * float(uy[i_circ])
+            if has_segments:
+                blockers = cone_in & (cone_d2 < d_circ) & (seg_d == math.inf)
+                hidden = _hidden(surfaces, cone_ex, cone_ey, blockers, px, py, -1, i_circ, apex_x, apex_y)
+            else:
+                hidden = _hidden(surfaces, None, None, None, px, py, -1, i_circ, apex_x, apex_y)
+            if hidden:
+                circ_d[i_circ] = math.inf
                 continue
-            inc = 0.0
-            if d_seg > 0 and not surfaces.diffuse[i_seg]:
-                inc = math.acos(min(1.0, math.sqrt(float(perp2[i_seg] / d_seg))))
-            return Echo(math.sqrt(float(d_seg)), surfaces.reflector_names[i_seg], inc)
-        length = math.sqrt(float(d_circ))
-        px, py = length * float(ux[i_circ]), length * float(uy[i_circ])
-        if len(surfaces.x1):
-            blockers = in_cone & (dist2 < d_circ) & (seg_d == math.inf)
-            hidden = _hidden(surfaces, ex1, ey1, blockers, px, py, -1, i_circ, apex_x, apex_y)
-        else:
-            hidden = _hidden(surfaces, None, None, None, px, py, -1, i_circ, apex_x, apex_y)
-        if hidden:
-            circ_d[i_circ] = math.inf
-            continue
-        return Echo(length, surfaces.circle_names[i_circ], math.acos(float(cos_inc[i_circ])))
+            echoes.append(Echo(length, surfaces.circle_names[i_circ], math.acos(float(cos_inc[i_circ]))))
+            break
+    return echoes
 
 
 def _hidden(

@@ -11,7 +11,8 @@ Choices the spec leaves to the firmware:
 - A plant may offer `sonar_ranging(channel, max_range_m)`, a ranging whose `.value()` is computed
   when first asked for (the world's is): the board keeps it and converts it to RANGE_i when the
   register is read, so a reading overwritten unread costs nothing. Without it, `sonar_range` is
-  called at the end of each ranging.
+  called at the end of each ranging. A plant that also offers `resolve_rangings(rangings)` gets
+  the readings pending at a read in one call (the world computes their cones in one batch).
 - ENABLE_MASK may only enable fitted channels (else 0x03). STATUS.RANGING is set while any channel is
   enabled; STATUS.BUS_FAULT follows the plant's optional `bus_fault()`.
 """
@@ -179,6 +180,11 @@ class PicFirmware(RegisterBoard):
     def input_words(self, t: float) -> Mapping[int, int]:
         """Input registers 0..31 now."""
         enabled = self._holding["ENABLE_MASK"] & self.fitted_mask
+        resolve = getattr(self.plant, "resolve_rangings", None)
+        if resolve is not None:
+            pending = [entry[0] for i, entry in enumerate(self._pending) if entry is not None and enabled >> i & 1]
+            if len(pending) > 1:
+                resolve(pending)  # one batch of geometry instead of one query each
         ranges = tuple(self._range(i) if enabled >> i & 1 else RANGE_MISSING for i in range(PIC_CHANNELS))
         ages = tuple(self._age_ms(i) if enabled >> i & 1 else AGE_MAX_MS for i in range(PIC_CHANNELS))
         inputs = PicInputs(

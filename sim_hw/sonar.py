@@ -26,7 +26,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from sim_hw.chair import Pose
-from sim_hw.geometry import Echo, Surfaces, cone_echo
+from sim_hw.geometry import Echo, Surfaces, cone_echoes
 from sim_hw.scenario import NoiseSpec, SensorMount, SonarSpec
 
 
@@ -67,13 +67,32 @@ class Ranging:
         if not self._done:
             sonars = self._sonars
             assert sonars is not None and self._pose is not None
-            echo = sonars.true_echo(self._channel, self._pose, self._reach)
-            if echo is not None:
-                measured = max(echo.range_m + self._error, sonars.sonar.min_range)
-                self._value = measured if measured <= self._limit else None
-            self._done = True
-            self._sonars = None  # the world need not stay reachable from an old reading
+            self._settle(sonars.true_echo(self._channel, self._pose, self._reach))
         return self._value
+
+    def _settle(self, echo: Echo | None) -> None:
+        """The value from the noise-free echo: noise added, clamped, cut at the range limit."""
+        if echo is not None:
+            assert self._sonars is not None
+            measured = max(echo.range_m + self._error, self._sonars.sonar.min_range)
+            self._value = measured if measured <= self._limit else None
+        self._done = True
+        self._sonars = None  # the world need not stay reachable from an old reading
+
+    @staticmethod
+    def resolve(rangings: Sequence[Ranging]) -> None:
+        """Compute the value of every ranging not computed yet, the cone queries of one array's in one
+        batch (`geometry.cone_echoes`): the same values as one `value()` each, for about the cost of one."""
+        open_ = [r for r in rangings if not r._done]
+        by_array: dict[int, list[Ranging]] = {}
+        for ranging in open_:
+            by_array.setdefault(id(ranging._sonars), []).append(ranging)
+        for group in by_array.values():
+            sonars = group[0]._sonars
+            assert sonars is not None
+            echoes = sonars.true_echoes([(r._channel, r._pose, r._reach) for r in group])  # type: ignore[misc]
+            for ranging, echo in zip(group, echoes):
+                ranging._settle(echo)
 
 
 class SonarArray:
@@ -114,27 +133,34 @@ class SonarArray:
 
     def true_echo(self, channel: int, pose: Pose, max_range_m: float | None = None) -> Echo | None:
         """The noise-free echo of `channel` with the chair at `pose` up to `max_range_m` (default: the mount's)."""
-        mount = self.mounts[channel]
-        limit = mount.max_range if max_range_m is None else max_range_m
-        if pose != self._cache_pose:
-            self._cache_pose = pose
-            self._cache.clear()
-        key = (channel, limit)
-        if key in self._cache:
-            return self._cache[key]
-        x, y, heading = self.sensor_pose(channel, pose)
-        echo = cone_echo(
-            self.surfaces,
-            x,
-            y,
-            heading,
-            mount.half_angle * self.noise.sonar_beam_scale,
-            limit,
-            min(self.sonar.specular_angle * self.noise.sonar_specular_scale, math.pi / 2),
-            self.sonar.edge_echoes,
-        )
-        self._cache[key] = echo
-        return echo
+        return self.true_echoes([(channel, pose, max_range_m)])[0]
+
+    def true_echoes(self, queries: Sequence[tuple[int, Pose, float | None]]) -> list[Echo | None]:
+        """`true_echo` of each (channel, pose, max_range_m), the cones not cached computed in one batch."""
+        surfaces, noise, sonar = self.surfaces, self.noise, self.sonar
+        specular = min(sonar.specular_angle * noise.sonar_specular_scale, math.pi / 2)
+        out: list[Echo | None] = [None] * len(queries)
+        todo: list[tuple[int, Pose, tuple[int, float]]] = []
+        cones: list[tuple[float, float, float, float, float]] = []
+        for i, (channel, pose, max_range_m) in enumerate(queries):
+            mount = self.mounts[channel]
+            limit = mount.max_range if max_range_m is None else max_range_m
+            key = (channel, limit)
+            if pose == self._cache_pose and key in self._cache:
+                out[i] = self._cache[key]
+                continue
+            x, y, heading = self.sensor_pose(channel, pose)
+            todo.append((i, pose, key))
+            cones.append((x, y, heading, mount.half_angle * noise.sonar_beam_scale, limit))
+        if cones:
+            echoes = cone_echoes(surfaces, cones, specular, sonar.edge_echoes)
+            for (i, pose, key), echo in zip(todo, echoes):
+                out[i] = echo
+                if pose != self._cache_pose:
+                    self._cache_pose = pose
+                    self._cache.clear()
+                self._cache[key] = echo
+        return out
 
     def range(self, channel: int, pose: Pose, max_range_m: float) -> float | None:
         """One ranging of `channel` (metres, None = no echo within the range): what the PIC measures."""

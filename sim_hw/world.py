@@ -202,6 +202,10 @@ class World:
         """One ranging of sonar `channel` fired now, its geometry left until `.value()` is asked for."""
         return self.sonars.ranging(channel, self.chair.pose, max_range_m)
 
+    def resolve_rangings(self, rangings: Sequence[Ranging]) -> None:
+        """Compute the pending rangings' values in one batch of cone queries (the PIC reading them all)."""
+        Ranging.resolve(rangings)
+
     def sensor_ok(self, channel: int) -> bool:
         """False when sonar `channel` is dead (the PIC reports 0xFFFF) or not fitted."""
         return 0 <= channel < self.sensor_count and not self.sonars.dead[channel]

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from sim_hw.geometry import Footprint, build_surfaces, cone_echo, footprint_clearance, footprint_contact
+from sim_hw.geometry import Footprint, build_surfaces, cone_echo, cone_echoes, footprint_clearance, footprint_contact
 
 # The queries never divide by zero: numpy would warn, and a warning here is a bug.
 pytestmark = pytest.mark.filterwarnings("error::RuntimeWarning")
@@ -255,3 +255,38 @@ def test_a_segment_crossing_the_footprint_with_both_ends_outside_is_a_contact(se
     assert footprint_contact(surfaces, FP, (0.0, 0.0, 0.0)) == "rail"
     # Moved clear, the same segment is not.
     assert footprint_contact(surfaces, FP, (0.0, 10.0, 0.0)) is None
+
+
+cone = st.tuples(
+    st.floats(-1.0, 1.0), st.floats(-1.0, 1.0), st.floats(-math.pi, math.pi), st.sampled_from([0.1, 0.26, 0.4]),
+    st.floats(0.5, 6.0),
+)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    segs=st.lists(st.tuples(coord, coord, coord, coord), max_size=8),
+    circles=st.lists(st.tuples(coord, coord, st.floats(0.05, 0.8)), max_size=3),
+    cones=st.lists(cone, min_size=1, max_size=7),
+    specular=st.sampled_from([0.5, 0.7, math.pi / 2]),
+    edges=st.booleans(),
+)
+def test_cones_in_one_batch_answer_bit_for_bit_as_each_cone_alone(
+    segs: list, circles: list, cones: list, specular: float, edges: bool
+) -> None:
+    segments = [((a, b), (c, d), f"s{i}") for i, (a, b, c, d) in enumerate(segs) if math.hypot(a - c, b - d) > 0.05]
+    surfaces = build_surfaces(segments, [(x, y, r, f"c{i}") for i, (x, y, r) in enumerate(circles)])
+    batch = cone_echoes(surfaces, cones, specular, edges)
+    alone = [cone_echo(surfaces, *one, specular, edges) for one in cones]
+    assert batch == alone  # Echo is a dataclass: range, name and incidence compared exactly
+
+
+def test_a_batch_of_cones_hears_each_its_own_wall() -> None:
+    surfaces = build_surfaces([wall(2.0, -5.0, 2.0, 5.0, "east"), wall(-5.0, 1.5, 5.0, 1.5, "north")])
+    east, north, none = cone_echoes(
+        surfaces, [(0.0, 0.0, 0.0, HALF, 3.0), (0.0, 0.0, math.pi / 2, HALF, 3.0), (0.0, 0.0, math.pi, HALF, 3.0)], SPEC
+    )
+    assert east is not None and east.name == "east" and east.range_m == pytest.approx(2.0)
+    assert north is not None and north.name == "north" and north.range_m == pytest.approx(1.5)
+    assert none is None
+    assert cone_echoes(surfaces, [], SPEC) == []

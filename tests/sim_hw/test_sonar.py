@@ -209,3 +209,27 @@ def test_a_chair_standing_still_keeps_drawing_fresh_noise(chair: ChairSpec) -> N
     assert quiet.sonar_range(1, 3.0) == pytest.approx(1.75)
     assert quiet.sonar_range(1, 1.7) is None  # a new limit is a new question
     assert quiet.sonar_range(1, 1.8) == pytest.approx(1.75)
+
+
+def test_rangings_resolved_in_one_batch_read_as_each_one_alone(chair: ChairSpec) -> None:
+    # The PIC hands the world every pending reading at once (one batch of cones); the values are those
+    # each reading computes by itself, fired at its own pose.
+    room = MapSpec(name="box", walls=(((-2.0, -2.0), (2.5, -2.0)), ((2.5, -2.0), (2.5, 2.0)), ((2.5, 2.0), (-2.0, 2.0)), ((-2.0, 2.0), (-2.0, -2.0))))
+    noise = NoiseSpec(sonar_sigma=0.02, sonar_dropout=0.1)
+    batched, alone = World(room, chair, noise, seed=5), World(room, chair, noise, seed=5)
+    for world in (batched, alone):
+        world.place(Pose(0.3, -0.2, 0.4))
+    values_batched, values_alone = [], []
+    for step in range(40):
+        # fired at four poses, resolved together
+        fired_b, fired_a = [], []
+        for turn in range(4):
+            fired_b += [batched.sonar_ranging(ch, 3.0) for ch in range(len(chair.sensors))]
+            fired_a += [alone.sonar_ranging(ch, 3.0) for ch in range(len(chair.sensors))]
+            for world in (batched, alone):
+                world.step(0.05, (0.1, 0.12 if (step + turn) % 2 else -0.05))
+        batched.resolve_rangings(fired_b)
+        values_batched += [r.value() for r in fired_b]
+        values_alone += [r.value() for r in fired_a]
+    assert values_batched == values_alone
+    assert sum(v is not None for v in values_alone) > len(values_alone) // 2
