@@ -45,6 +45,8 @@ from sim_hw.slave import RegisterBoard
 
 # Snap a wheel to its target when this close (mm/s): float rounding of the ramp's end time.
 _SNAP_MM_S = 1e-6
+# The modes as plain names: an Enum member looked up on its class costs more than the comparison.
+_STOP, _AUTO = Mode.STOP, Mode.AUTO
 
 
 @dataclass(frozen=True, slots=True)
@@ -167,11 +169,11 @@ class Cb405Firmware(RegisterBoard):
         while self._t < t:
             t_next = t
             deadline = self._watchdog_deadline()
-            if deadline is not None:
-                t_next = min(t_next, deadline)
+            if deadline is not None and deadline < t_next:
+                t_next = deadline
             self._ramp(t_next - self._t)
             self._t = t_next
-            if deadline is not None and self._t >= deadline:
+            if deadline is not None and t_next >= deadline:
                 self._tripped = True
 
     def next_event_time(self) -> float:
@@ -194,7 +196,7 @@ class Cb405Firmware(RegisterBoard):
         return best
 
     def _watchdog_deadline(self) -> float | None:
-        if self._mode == Mode.AUTO and not self._tripped:
+        if self._mode == _AUTO and not self._tripped:
             return self._last_feed_t + self._holding["WATCHDOG_MS"] / 1000.0
         return None
 
@@ -238,9 +240,10 @@ class Cb405Firmware(RegisterBoard):
                 self._out_mm_s[i] += math.copysign(step, diff)
 
     def _target_now(self) -> tuple[float, float]:
-        if self._estop or self._fault or self._mode == Mode.STOP:
+        mode = self._mode
+        if self._estop or self._fault or mode == _STOP:
             return (0.0, 0.0)
-        if self._mode == Mode.AUTO:
+        if mode == _AUTO:
             return (0.0, 0.0) if self._tripped else self._target_mm_s
         return self._manual_target()
 

@@ -45,7 +45,8 @@ def arc_step(pose: Pose, dt: float, v_m_s: float, omega_rad_s: float) -> Pose:
     half = 0.5 * omega_rad_s * dt
     chord = v_m_s * dt * (math.sin(half) / half if half != 0.0 else 1.0)
     mid = theta + half
-    return Pose(x + chord * math.cos(mid), y + chord * math.sin(mid), wrap_angle(theta + 2.0 * half))
+    heading = math.remainder(theta + 2.0 * half, TWO_PI)  # wrap_angle, inline: this runs every physics step
+    return Pose(x + chord * math.cos(mid), y + chord * math.sin(mid), math.pi if heading == -math.pi else heading)
 
 
 class Chair:

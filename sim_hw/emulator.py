@@ -313,26 +313,41 @@ class Emulator:
         """Physics from the world's time to `t`, in steps short enough for ramps and collision checks.
 
         The board is advanced first over each step, so the world moves with the
-        mean of the wheel speeds at both ends: exact for a linear ramp.
+        mean of the wheel speeds at both ends: exact for a linear ramp. Once
+        the wheel speeds are known to hold until `t` (the last step did not
+        change them, or the board says it is not ramping: nothing changes them
+        before the next event, and `t` is at most that), the steps to `t` are
+        the same `motion_step_s` steps at those speeds and the board is moved
+        to `t` once, after them.
         """
         cb405, world = self._cb405, self._world
         while self._world_t < t:
             before = tuple(cb405.wheel_output())
             moving = before != (0.0, 0.0)
             if self._speeds_may_change and (self._ramping is None or self._ramping()):
-                limit = self.ramp_step_s
-            elif moving:
-                limit = self.motion_step_s
+                t_step = min(t, self._world_t + self.ramp_step_s)
+                cb405.advance(t_step)
+                after = tuple(cb405.wheel_output())
+                world.step(t_step - self._world_t, ((before[0] + after[0]) / 2.0, (before[1] + after[1]) / 2.0))
+                self._world_t = t_step
+                self._speeds_may_change = after != before
+                if moving or after != (0.0, 0.0):
+                    self._after_motion(t_step)
+                continue
+            # The speeds hold until t: (x + x) / 2 is x, so `before` is the mean over each step.
+            if moving:
+                step_s = self.motion_step_s
+                world_t = self._world_t
+                while world_t < t:
+                    t_step = min(t, world_t + step_s)
+                    world.step(t_step - world_t, before)
+                    world_t = self._world_t = t_step
+                    self._after_motion(t_step)
             else:
-                limit = math.inf
-            t_step = min(t, self._world_t + limit)
-            cb405.advance(t_step)
-            after = tuple(cb405.wheel_output())
-            world.step(t_step - self._world_t, ((before[0] + after[0]) / 2.0, (before[1] + after[1]) / 2.0))
-            self._world_t = t_step
-            self._speeds_may_change = after != before
-            if moving or after != (0.0, 0.0):
-                self._after_motion(t_step)
+                world.step(t - self._world_t, before)
+                self._world_t = t
+            cb405.advance(t)
+            self._speeds_may_change = tuple(cb405.wheel_output()) != before
 
     def _after_motion(self, t: float) -> None:
         world = self._world
@@ -344,10 +359,15 @@ class Emulator:
         # query again only when that bound says a new minimum (within tolerance) is possible.
         pose = world.pose
         last = self._clearance_pose
-        self._moved_m += math.hypot(pose[0] - last[0], pose[1] - last[1]) + self._reach_m * abs(
-            math.remainder(pose[2] - last[2], math.tau)
-        )
-        self._clearance_pose = pose
+        if pose is not last:
+            motion = world.last_motion
+            if motion is not None and motion[0] is last and motion[1] is pose:
+                self._moved_m += motion[2]  # the world's step worked it out (the same expression)
+            else:
+                self._moved_m += math.hypot(pose[0] - last[0], pose[1] - last[1]) + self._reach_m * abs(
+                    math.remainder(pose[2] - last[2], math.tau)
+                )
+            self._clearance_pose = pose
         tolerance_m = CLEARANCE_TOLERANCE_M + CLEARANCE_TOLERANCE_FRACTION * self.min_clearance_m
         if self._clearance_m - self._moved_m >= self.min_clearance_m - tolerance_m:
             return

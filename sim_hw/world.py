@@ -23,6 +23,7 @@ from sim_hw.sonar import Ranging, SonarArray
 
 # A 24 V system of two 12 V AGM batteries, charged, at rest (about 2.12 V a cell).
 DEFAULT_BATTERY_MV = 25_400
+_TAU = 2.0 * math.pi
 
 
 def _closed(points: Sequence[tuple[float, float]], name: str) -> list[tuple[tuple[float, float], tuple[float, float], str]]:
@@ -80,6 +81,8 @@ class World:
         self._bus_fault = False
         self.collided: str | None = None
         self._budget_m = -1.0  # clearance left before an exact check is due
+        # The last step that moved the chair: (pose before, pose after, the most any footprint point moved).
+        self.last_motion: tuple[Pose, Pose, float] | None = None
         self._check_collision()
 
     @classmethod
@@ -117,12 +120,17 @@ class World:
         Pass the mean wheel speed over the step when the board is ramping.
         Then checks for a collision (latched in `collided`).
         """
-        before = self.chair.pose
-        after = self.chair.step(dt, wheels[0], wheels[1])
+        chair = self.chair
+        before = chair.pose
+        after = chair.step(dt, wheels[0], wheels[1])
         if after is before:  # standing still (or dt = 0)
             return
-        dtheta = abs(math.remainder(after.theta - before.theta, 2.0 * math.pi))
-        self._budget_m -= math.hypot(after.x - before.x, after.y - before.y) + self._reach_m * dtheta
+        x0, y0, theta0 = before
+        x1, y1, theta1 = after
+        dtheta = abs(math.remainder(theta1 - theta0, _TAU))
+        moved = math.hypot(x1 - x0, y1 - y0) + self._reach_m * dtheta
+        self.last_motion = (before, after, moved)
+        self._budget_m -= moved
         if self._budget_m <= 0.0:
             self._check_collision()
 

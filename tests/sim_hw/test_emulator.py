@@ -8,6 +8,7 @@ import os
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 import serial
@@ -223,3 +224,42 @@ def test_the_world_is_where_the_clock_is_whenever_it_is_looked_at() -> None:
             emulator.advance_to(t0 + 0.01 * k)
             assert emulator.true_pose()[0] == pytest.approx(x0 + 0.2 * 0.01 * k, abs=1e-9)
         assert emulator.world.encoder_counts()[0] == emulator.world.encoder_counts()[1] > 0
+
+
+class _BoardEveryStep(Emulator):
+    """The emulator as it was: every physics step goes through the board (never 'the speeds hold')."""
+
+    _speeds_may_change = property(lambda self: True, lambda self, value: None)
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._ramping = lambda: True
+
+
+def _trajectory(emulator_class: type[Emulator]) -> tuple[list, list, tuple, float]:  # type: ignore[type-arg]
+    world = room_world(start=(-3.0, -1.0, 0.3))
+    emulator = emulator_class(world, sensor_count=world.sensor_count, ramp_step_s=0.05, motion_step_s=0.05,
+                              record_wire=True)
+    poses: list[tuple[float, float, float]] = []
+    original_step = world.step
+
+    def step(dt: float, wheels: tuple[float, float]) -> None:
+        original_step(dt, wheels)
+        poses.append(tuple(world.pose))
+
+    world.step = step  # type: ignore[method-assign]
+    name = f"every-step-{emulator_class.__name__}"
+    with emulator.register(name):
+        drive(emulator, name, (0.2, 0.25), 3.0, period_s=0.25)
+        drive(emulator, name, (-0.1, 0.15), 2.0, period_s=0.2)
+        emulator.advance_to(emulator.now() + 2.0)  # the watchdog ramps the wheels down
+    return poses, list(emulator.wire_log or []), emulator.true_pose(), emulator.min_clearance()
+
+
+def test_steps_at_speeds_that_hold_move_the_board_once_and_the_world_exactly_as_step_by_step() -> None:
+    # With ramp_step_s = motion_step_s the steps fall where they did when the board was advanced at
+    # every step; skipping those board advances while the speeds hold changes no pose, byte or clearance.
+    fast = _trajectory(Emulator)
+    every = _trajectory(_BoardEveryStep)
+    assert len(fast[0]) > 100
+    assert fast == every
