@@ -38,6 +38,7 @@ chair has not turned at yet. Pure computation, no I/O.
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -158,6 +159,7 @@ class RoutePlanner:
         self.fields = CostFields(self.nx, self.ny)
         self._iy, self._ix = np.divmod(np.arange(self.nx * self.ny), self.nx)
         self._static_factor: np.ndarray | None = None
+        self._ways: OrderedDict[tuple[int, bytes, int], list[int] | None] = OrderedDict()
         self.footprint = footprint
         self.fit = FootprintCheck(footprint, self.grid, seg)
         self.doors = find_doors(seg, footprint.width, s.door_max_m) if s.doors else []
@@ -188,15 +190,18 @@ class RoutePlanner:
         # a diagonal of one of them: such cells are never entered.
         return np.where(clear <= s.cell_m * math.sqrt(0.5), np.inf, factor)
 
-    def _factor_near(self, clear: np.ndarray, obs: np.ndarray) -> np.ndarray:
-        """`_factor(clear)` for a grid that differs from the map's only within reach of `obs`."""
+    def _factor_near(self, clear: np.ndarray, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(`_factor(clear)` for a grid that differs from the map's only within reach of `obs`, the
+        flat cells where it differs from the map's factor)."""
         if self._static_factor is None:
             self._static_factor = self._factor(self.map_clearance)
         factor = self._static_factor.copy()
         reach = self.grid.cap_m + self.settings.obstacle_radius_m
         x0, x1, y0, y1 = self.grid.window(obs.min(axis=0) - reach, obs.max(axis=0) + reach)
-        factor[y0:y1, x0:x1] = self._factor(clear[y0:y1, x0:x1])
-        return factor
+        near = self._factor(clear[y0:y1, x0:x1])
+        factor[y0:y1, x0:x1] = near
+        wy, wx = np.nonzero(near != self._static_factor[y0:y1, x0:x1])
+        return factor, (wy + y0) * self.nx + (wx + x0)
 
     def _field(self, goal_i: int, obs: np.ndarray | None, clear: np.ndarray) -> CostField:
         key = b"" if obs is None else obs.tobytes()
@@ -218,50 +223,46 @@ class RoutePlanner:
         if obs is None or not static.reachable(start_i):
             cells = static.path(start_i)  # echoes only add cost: what the map cannot reach stays so
         else:
-            cells = self._field_round(goal_i, start_i, obs, clear, static).path(start_i)
+            cells = self._path_round(goal_i, start_i, obs, clear, static)
         if cells is None:
             return None
         return cells, clear, obs
 
-    def _field_round(self, goal_i: int, start_i: int, obs: np.ndarray, clear: np.ndarray,
-                     static: CostField) -> CostField:
-        """The field with the echoes, searched only where the cheapest way from the start can lie.
+    def _path_round(self, goal_i: int, start_i: int, obs: np.ndarray, clear: np.ndarray,
+                    static: CostField) -> list[int] | None:
+        """The cheapest way from the start round the echoes (None: they block every way).
 
         Echoes only raise costs, so the map's field `static` is a lower bound of the cost to go:
         when they leave the map's route from the start as dear as it was, it is still the
-        cheapest and nothing is searched. Otherwise, as a step costs at least its length, a
-        cell u is on a way of cost <= U only if static(u) + |start - u| <= U, and a search limited to those cells and to cost U finds
-        the cheapest way whenever its cost is <= U. U: a small detour first, then what the map's
-        route costs among the echoes (a way that exists) or, when the echoes block it, a wide
-        guess, then the whole grid. Exact in every case; the field is kept for this start only."""
-        key = (obs.tobytes(), start_i)
-        hit = self.fields.cached(key, goal_i)
-        if hit is not None:
-            return hit
-        factor = self._factor_near(clear, obs)
-        flat = factor.ravel()
+        cheapest and nothing is searched. Otherwise an A* from the start with `static` as its
+        heuristic (`CostFields.toward`), bounded by a small detour first, then by what the map's
+        route costs among the echoes (a way that exists) or, when the echoes block it, by
+        nothing. Exact in every case; the way is kept for these echoes and this start cell."""
+        key = (goal_i, obs.tobytes(), start_i)
+        if key in self._ways:
+            self._ways.move_to_end(key)
+            return self._ways[key]
         cells = static.path(start_i)
         assert cells is not None
+        factor, changed = self._factor_near(clear, obs)
+        flat = factor.ravel()
         steps = np.hypot(*np.diff(np.column_stack(np.divmod(np.asarray(cells), self.nx)), axis=0).T)
         known = float((steps * flat[np.asarray(cells[1:], dtype=int)]).sum()) if len(cells) > 1 else 0.0
         c0 = float(static.cost[start_i])
-        if known <= c0 * (1.0 + 1e-9) + 1e-9:
-            return static  # the echoes leave the map's route as dear as ever: still the cheapest
-        sy, sx = divmod(start_i, self.nx)
-        reach = static.cost + np.hypot(self._ix - sx, self._iy - sy)
-        # a small detour first; then what the map's route costs now (a way that exists), or a
-        # wide guess when the echoes block it; then the whole grid
-        bounds = sorted({min(1.1 * c0 + 10.0, known), known if math.isfinite(known) else 1.5 * c0 + 30.0})
-        field = None
-        for bound in bounds:
-            limit = bound * (1.0 + 1e-9) + 1e-9
-            field = self.fields.search(flat, goal_i, limit, within=reach <= limit)
-            if field.reachable(start_i):
-                break
-        if field is None or not field.reachable(start_i):
-            field = self.fields.search(factor, goal_i)
-        self.fields.keep(key, goal_i, field)
-        return field
+        if known > c0 * (1.0 + 1e-9) + 1e-9:  # else: the map's route is as dear as ever, still the cheapest
+            assert self._static_factor is not None
+            excess = known - c0
+            way = None
+            for bound in sorted({min(0.1 * c0 + 10.0, excess), excess if math.isfinite(excess) else math.inf}):
+                way = self.fields.toward(static, self._static_factor, factor, changed, start_i,
+                                         bound * (1.0 + 1e-9) + 1e-9)
+                if way is not None:
+                    break
+            cells = way
+        self._ways[key] = cells
+        while len(self._ways) > 4:
+            self._ways.popitem(last=False)
+        return cells
 
     def reachable(self, start: tuple[float, float] | np.ndarray, goal: tuple[float, float] | np.ndarray,
                   obstacles: np.ndarray | None = None) -> bool:

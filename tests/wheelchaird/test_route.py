@@ -193,6 +193,45 @@ def test_the_search_round_echoes_finds_the_cheapest_way_where_the_whole_grid_wou
     assert walked == pytest.approx(expected, rel=1e-9)
 
 
+def test_the_windowed_search_round_random_echoes_is_as_cheap_as_the_whole_grid() -> None:
+    """Echo clusters anywhere in the room (beside the route, in the door, round the start): the
+    A* in a window round the changes, or the whole grid when the window cannot tell, finds a way
+    exactly as cheap as a textbook Dijkstra on the whole grid; both branches are exercised."""
+    planner = RoutePlanner(_segments(DOOR_WALLS), [])
+    start, goal = (1.0, 1.0), (7.0, 5.0)
+    rng = np.random.default_rng(5)
+    branches = {"window": 0, "grid": 0}
+    window, grid = planner.fields._toward_window, planner.fields._toward_grid
+
+    def counted_window(*args):  # type: ignore[no-untyped-def]
+        out = window(*args)
+        branches["window"] += out is not False
+        return out
+
+    def counted_grid(*args):  # type: ignore[no-untyped-def]
+        branches["grid"] += 1
+        return grid(*args)
+
+    planner.fields._toward_window = counted_window  # type: ignore[method-assign]
+    planner.fields._toward_grid = counted_grid  # type: ignore[method-assign]
+    for k in range(40):
+        centre = rng.uniform([0.5, 0.5], [7.5, 5.5])
+        echoes = centre + rng.normal(0.0, 0.3 if k % 2 else 0.8, (int(rng.integers(3, 30)), 2))
+        found = planner._cells(np.array(start), np.array(goal), echoes)
+        clear = planner.clearance(echoes)
+        factor = planner._factor(clear)
+        expected = _reference_cost(factor, planner.cell_of(start), planner.cell_of(goal))
+        if not math.isfinite(expected):
+            assert found is None
+            continue
+        assert found is not None
+        cells = found[0]
+        walked = sum(math.hypot(*np.subtract(divmod(b, planner.nx), divmod(a, planner.nx))) * factor.ravel()[b]
+                     for a, b in zip(cells[:-1], cells[1:]))
+        assert walked == pytest.approx(expected, rel=1e-9)
+    assert branches["window"] > 0 and branches["grid"] > 0
+
+
 def test_the_grid_clearance_is_the_exact_distance_up_to_its_cap() -> None:
     seg = _segments(DOOR_WALLS, [BOX])
     planner = RoutePlanner(seg, [BOX])
