@@ -1,16 +1,19 @@
-"""A goal-rooted cost-to-go field over the route's grid, searched by scipy's compiled Dijkstra.
+"""The map's goal-rooted cost-to-go field over the route's grid, and the way round echoes by A* on it (scipy).
 
 The grid is 8-connected; a step into a cell costs its length (in cells)
-times that cell's cost factor (`inf`: never entered). The field is the
+times that cell's cost factor (`inf`: never entered). The map's field is the
 cheapest cost from every cell to the goal, with each cell's next cell
-towards the goal, so a route from anywhere is read off by following the
-next cells: no search per plan. It is computed once per goal and per cost
-grid (`CostFields.field` keeps the last few, named by the caller's key), by `scipy.sparse.csgraph.dijkstra`
-from the goal over the reversed graph (an edge v -> u carries the cost of the
-step u -> v, the factor of v). The graph's structure is built once per grid;
-a new cost grid only rewrites the edge weights. A goal walled off from the
-start costs less than a reachable one: the search ends when the goal's
-region is exhausted. Pure computation, no I/O.
+towards the goal, so a route from anywhere on the map alone is read off by
+following the next cells: no search per plan. It is computed once per goal
+(`CostFields.field` keeps the last few, named by the caller's key), by
+`scipy.sparse.csgraph.dijkstra` from the goal over the reversed graph (an
+edge v -> u carries the cost of the step u -> v, the factor of v); the
+graph's structure is built once per grid. Echoes only raise costs, so that
+field is a consistent heuristic for the way round them: `CostFields.toward`
+is A* from the start (scipy's Dijkstra on the reduced costs), in a window
+round the changed cells when that can tell, else on the whole grid. A goal
+walled off from the start costs less than a reachable one: the search ends
+when the goal's region is exhausted. Pure computation, no I/O.
 """
 
 from __future__ import annotations
@@ -109,36 +112,13 @@ class CostFields:
         while len(self._cache) > self._keep:
             self._cache.popitem(last=False)
 
-    def search(self, factor: np.ndarray, goal: int, limit: float = np.inf, within: np.ndarray | None = None) -> Field:
-        """One Dijkstra from the goal over the cost factors (ny, nx), to cost `limit` at most
-        (cells beyond it read `inf`); `within` (flat bool): search only those cells (the graph
-        is cut down to them first, so a small region costs little)."""
+    def search(self, factor: np.ndarray, goal: int) -> Field:
+        """One Dijkstra from the goal over the cost factors (ny, nx): every cell's cost to go."""
         flat = np.ascontiguousarray(factor, dtype=float).ravel()
         self.searches += 1
-        if within is None or not within[int(goal)]:
-            weights = self._steps * flat[self._rows]
-            graph = csr_matrix((weights, self._indices, self._indptr), shape=(len(flat), len(flat)))
-            cost, pred = dijkstra(graph, directed=True, indices=int(goal), return_predecessors=True, limit=limit)
-            return Field(int(goal), cost, pred)
-        cells = np.flatnonzero(within)
-        local = np.full(len(flat), -1, dtype=np.int64)
-        local[cells] = np.arange(len(cells))
-        counts = self._indptr[cells + 1] - self._indptr[cells]
-        offsets = np.repeat(self._indptr[cells] - np.concatenate([[0], np.cumsum(counts)[:-1]]), counts)
-        entries = offsets + np.arange(int(counts.sum()))
-        cols = local[self._indices[entries]]
-        keep = cols >= 0
-        entries, cols = entries[keep], cols[keep]
-        row_of = np.repeat(np.arange(len(cells)), counts)[keep]
-        indptr = np.concatenate([[0], np.cumsum(np.bincount(row_of, minlength=len(cells)))])
-        weights = self._steps[entries] * flat[self._rows[entries]]
-        graph = csr_matrix((weights, cols.astype(np.int32), indptr.astype(np.int32)), shape=(len(cells), len(cells)))
-        sub_cost, sub_pred = dijkstra(graph, directed=True, indices=int(local[int(goal)]), return_predecessors=True,
-                                      limit=limit)
-        cost = np.full(len(flat), np.inf)
-        cost[cells] = sub_cost
-        pred = np.full(len(flat), -9999, dtype=np.int64)
-        pred[cells] = np.where(sub_pred >= 0, cells[np.maximum(sub_pred, 0)], -9999)
+        weights = self._steps * flat[self._rows]
+        graph = csr_matrix((weights, self._indices, self._indptr), shape=(len(flat), len(flat)))
+        cost, pred = dijkstra(graph, directed=True, indices=int(goal), return_predecessors=True)
         return Field(int(goal), cost, pred)
 
     def toward(self, static: Field, static_factor: np.ndarray, factor: np.ndarray, changed: np.ndarray, start: int,
