@@ -43,6 +43,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
+from scipy.spatial import cKDTree
 
 from wheelchaird.governor import Footprint
 from wheelchaird.route_doors import Gate, find_doors, shape
@@ -51,7 +52,7 @@ from wheelchaird.route_field import Field as CostField
 from wheelchaird.route_fit import FootprintCheck
 from wheelchaird.route_grid import ClearanceGrid, finite_points
 
-__all__ = ["RouteSettings", "Route", "RoutePlanner", "RouteFollower"]
+__all__ = ["RouteSettings", "Route", "RouteBasis", "RoutePlanner", "RouteFollower"]
 
 # config/chair.toml's rectangle: what a planner built without a chair checks against.
 DEFAULT_FOOTPRINT = Footprint(1.1, 0.65, 0.3)
@@ -88,6 +89,21 @@ class RouteSettings(BaseModel):
     obstacle_radius_m: float = Field(0.05, ge=0.0, description="a remembered echo point is a disc this big, m")
 
 
+@dataclass(frozen=True)
+class RouteBasis:
+    """What a route was planned on: the echo points (snapped, as integer codes), the grid path's
+    cells and its cost then, where it started, the map's field to its goal, and the points the
+    route's cost, clearance and fit are read near (polyline sampled every half cell, grid path)."""
+
+    codes: np.ndarray
+    cells: np.ndarray
+    cost: float
+    start: tuple[int, int]
+    static: CostField
+    near: cKDTree
+    fallback: bool = False  # the door-shaped route did not fit, this is the plain one
+
+
 @dataclass
 class Route:
     """A polyline from where the chair stood to the goal (world frame)."""
@@ -95,6 +111,7 @@ class Route:
     points: np.ndarray
     gates: list[Gate] = field(default_factory=list)
     misfit_m: float | None = None  # where the rectangle first does not fit (None: everywhere)
+    basis: RouteBasis | None = None  # what it was planned on (`RoutePlanner.judge`)
     lengths: np.ndarray = field(init=False)
     gate_s: list[float] = field(init=False)
 
@@ -165,6 +182,9 @@ class RoutePlanner:
         self.doors = find_doors(seg, footprint.width, s.door_max_m) if s.doors else []
         # how far before a door a turn on the spot clears it: the front corners' reach, and a cell
         self._turn_room_m = math.hypot(footprint.front_x, footprint.width / 2.0) + s.cell_m
+        # a new echo farther than this from a route changes nothing it is (`judge`): what its cost
+        # reads (below prefer_m), its string pulling (need <= prefer_m) and its rectangle check
+        self.touch_m = max(s.prefer_m, self.fit.reach_m) + s.obstacle_radius_m + s.cell_m
 
     def cell_of(self, xy: tuple[float, float] | np.ndarray) -> tuple[int, int]:
         return self.grid.cell_of(xy)
@@ -284,6 +304,14 @@ class RoutePlanner:
         pts = self.origin + self.settings.cell_m * ij[:, ::-1].astype(float)
         pts[0], pts[-1] = start_xy, goal_xy
         plain = self._pull_string(pts, ij, clear)
+        route, fallback = self._shaped(plain, clear, obs, entered)
+        route.basis = self._basis(route, cells, pts, clear, obs, fallback)
+        return route
+
+    def _shaped(self, plain: np.ndarray, clear: np.ndarray, obs: np.ndarray | None,
+                entered: frozenset[tuple[float, float]]) -> tuple[Route, bool]:
+        """The pulled polyline with its doors entered on their axis, if the rectangle fits that way
+        (and whether it is the plain polyline because the door-shaped one does not fit)."""
         r = self.settings.obstacle_radius_m
         if self.doors:
             shaped, gates = shape(plain, self.doors, self.settings.approach_m, self.settings.exit_m,
@@ -291,12 +319,85 @@ class RoutePlanner:
             if len(shaped) != len(plain) or gates:
                 misfit = self.fit.first_misfit(shaped, clear, obs, r)
                 if misfit is None:
-                    return Route(shaped, gates=gates)
+                    return Route(shaped, gates=gates), False
                 plain_misfit = self.fit.first_misfit(plain, clear, obs, r)
                 if plain_misfit is None:
-                    return Route(plain)
-                return Route(shaped, gates=gates, misfit_m=misfit)
-        return Route(plain, misfit_m=self.fit.first_misfit(plain, clear, obs, r))
+                    return Route(plain), True
+                return Route(shaped, gates=gates, misfit_m=misfit), False
+        return Route(plain, misfit_m=self.fit.first_misfit(plain, clear, obs, r)), False
+
+    def _codes(self, obs: np.ndarray | None) -> np.ndarray:
+        """Snapped echo points (`_obstacles`) as sorted integer codes, one per point."""
+        if obs is None:
+            return np.zeros(0, dtype=np.int64)
+        q = np.rint(obs / (self.settings.cell_m / 2.0)).astype(np.int64)
+        return np.unique(q[:, 0] * (1 << 32) + q[:, 1])
+
+    def _decode(self, codes: np.ndarray) -> np.ndarray:
+        q = self.settings.cell_m / 2.0
+        hi = np.floor_divide(codes + (1 << 31), 1 << 32)
+        return np.column_stack([hi, codes - hi * (1 << 32)]).astype(float) * q
+
+    def _basis(self, route: Route, cells: list[int], pts: np.ndarray, clear: np.ndarray,
+               obs: np.ndarray | None, fallback: bool) -> RouteBasis:
+        flat = np.asarray(cells, dtype=np.int64)
+        iy, ix = np.divmod(flat, self.nx)
+        steps = np.hypot(np.diff(ix), np.diff(iy))
+        cost = float((steps * self._factor(clear.ravel()[flat[1:]])).sum())
+        legs = route.points
+        along = [legs[:1]]
+        for a, b in zip(legs[:-1], legs[1:]):
+            n = max(int(math.ceil(float(np.hypot(*(b - a))) / (self.settings.cell_m / 2.0))), 1)
+            along.append(a + (b - a) * (np.arange(1, n + 1) / n)[:, None])
+        near = cKDTree(np.concatenate(along + [pts]))
+        static = self.fields.cached((b"",), int(flat[-1]))
+        assert static is not None
+        return RouteBasis(self._codes(obs), flat, cost, (int(ix[0]), int(iy[0])), static, near, fallback)
+
+    def judge(self, route: Route, obstacles: np.ndarray | None) -> str:
+        """Whether `route`, planned on its basis, is still what a plan from its start would choose
+        among `obstacles` now: "same" (no echo that came since lowers the clearance, hence raises the
+        cost or spoils the fit, of any cell the route's cost, string pulling or rectangle check reads,
+        and none that went could open a cheaper way), "fell" (as "same", but an echo that went may
+        open a cheaper way: the route is as safe as it was, perhaps no longer the shortest), or
+        "changed" (plan again; also when echoes went from round a route the rectangle did not fit,
+        or the plain route that replaced a door-shaped one that did not: the fit may change). Exact, and conservative: see docs/navigation.md.
+
+        An echo only lowers clearance within `cap_m` + its radius of it, and those readings matter
+        only below `prefer_m` (the cost), the string pulling's need (at most `prefer_m`) or the
+        rectangle's unsure band (`FootprintCheck.reach_m`); so a new echo farther than
+        `touch_m` from every point of the route and of its grid path changes nothing the route is.
+        An echo that went raises clearance (lowers costs) only within `cap_m` + radius of it, and a
+        way through such a cell c costs at least |start - c| (a step costs at least its length)
+        plus the map's cost to go from c; when that is no less than the route's cost for every such
+        cell, no way is cheaper."""
+        basis = route.basis
+        if basis is None:
+            return "changed"
+        codes = self._codes(self._obstacles(obstacles))
+        added = np.setdiff1d(codes, basis.codes, assume_unique=True)
+        if len(added):
+            d, _ = basis.near.query(self._decode(added), distance_upper_bound=self.touch_m)
+            if np.any(np.isfinite(d)):
+                return "changed"
+        gone = np.setdiff1d(basis.codes, codes, assume_unique=True)
+        if not len(gone):
+            return "same"
+        if not route.fits or basis.fallback:
+            return "changed"  # what went may let the rectangle fit where it did not: another route
+        pts = self._decode(gone)
+        reach = self.grid.cap_m + self.settings.obstacle_radius_m
+        x0, x1, y0, y1 = self.grid.window(pts.min(axis=0) - reach, pts.max(axis=0) + reach)
+        gx, gy = np.meshgrid(np.arange(x0, x1), np.arange(y0, y1))
+        centres = self.origin + self.settings.cell_m * np.column_stack([gx.ravel(), gy.ravel()])
+        d, _ = cKDTree(pts).query(centres, distance_upper_bound=reach)
+        rose = np.isfinite(d)
+        sx, sy = basis.start
+        bound = np.hypot(gx.ravel()[rose] - sx, gy.ravel()[rose] - sy) + basis.static.cost[
+            gy.ravel()[rose] * self.nx + gx.ravel()[rose]]
+        if len(bound) and float(bound.min()) < basis.cost * (1.0 - 1e-9) - 1e-9:
+            return "fell"
+        return "same"
 
     def _lines_clear(self, p0: np.ndarray, ends: np.ndarray, need: np.ndarray, clear: np.ndarray) -> np.ndarray:
         """For each end, whether every cell of the straight line from p0 has at least its need."""
@@ -363,6 +464,10 @@ class RouteFollower:
         self.aligning = False  # the last steer asked for a turn on the spot at a gate
         self.blocked_since: float | None = None  # when plans round the heard echoes began to fail
         self.blocked_why = ""
+        self._planned_age = 0  # cycles since the route was planned (a skipped re-plan does not reset it)
+        self._planned_entered: frozenset[tuple[float, float]] = frozenset()
+        self._planned_clean = False  # planned round the echoes, and the rectangle fits it
+        self.kept = 0  # re-plans skipped (for tests and benchmarks)
 
     def reset(self) -> None:
         """Forget the route (a new goal, a new pose)."""
@@ -379,6 +484,20 @@ class RouteFollower:
         already turned at and the no-route clock: an escape is not a way round."""
         self.route = None
         self._age = 0
+
+    def _still_best(self, obstacles: np.ndarray | None, off: float) -> bool:
+        """Whether the re-plan now due may be skipped (`RoutePlanner.judge`): the route was planned
+        round the echoes (not the map's route for a chair walled in, not one the rectangle does not
+        fit), with the doors turned at since, the chair is on it, and the echoes heard since change
+        nothing it is ("same"); or they only removed echoes ("fell": the route keeps its clearance
+        and fit, the governor checks every command, only a shorter way may have opened), then for
+        at most `replan_every` cycles more."""
+        s = self.settings
+        if (self.route is None or not self._planned_clean or self._planned_entered != frozenset(self._turned)
+                or off > 2.0 * s.cell_m + s.lookahead_m / 2.0):
+            return False
+        verdict = self.planner.judge(self.route, obstacles)
+        return verdict == "same" or (verdict == "fell" and self._planned_age < 2 * s.replan_every)
 
     def no_route(self, t_s: float) -> str | None:
         """The reason to stop when the route has been blocked for `no_route_s` (else None)."""
@@ -401,7 +520,12 @@ class RouteFollower:
         off = math.inf
         if self.route is not None:
             _, _, off = self.route.carrot((x, y), s.lookahead_m)
-        if self.route is None or self._age >= s.replan_every or off > 2.0 * s.cell_m + s.lookahead_m / 2.0:
+        due = self.route is None or self._age >= s.replan_every or off > 2.0 * s.cell_m + s.lookahead_m / 2.0
+        if due and self._still_best(obstacles, off):
+            self._age = 0  # the route is what a plan would choose (or as safe, for a while): kept
+            self.kept += 1
+            due = False
+        if due:
             entered = frozenset(self._turned)
             route = self.planner.plan((x, y), goal, obstacles, entered)
             why = ""
@@ -418,7 +542,11 @@ class RouteFollower:
                 self.blocked_since = None
             self.route = route
             self._age = 0
+            self._planned_age = 0
+            self._planned_entered = entered
+            self._planned_clean = route is not None and not why and route.fits
         self._age += 1
+        self._planned_age += 1
         self.aligning = False
         if self.route is None:
             return None

@@ -43,6 +43,10 @@ class FootprintCheck:
         self.step_m = step_m
         self.turn_step = turn_step_rad
         self.skip_m = skip_m
+        # how far from a pose on the route a clearance reading can change its verdict: the farthest
+        # disc centre, the clearance the unsure band reaches (need + a cell), and the cells the
+        # bilinear reading takes (a cell diagonal)
+        self.reach_m = float(np.abs(self.body_x).max()) + self.radius + margin_m + grid.cell_m * (1.0 + math.sqrt(2.0))
 
     def poses(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(poses (n, 3) along the route and at its turns, the arc length of each)."""

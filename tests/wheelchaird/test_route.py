@@ -97,7 +97,11 @@ def test_follower_steers_at_the_route_and_replans() -> None:
     assert follower.route is first  # kept between re-plans
     for _ in range(3):
         follower.steer((1.0, 3.0, 0.0), (7.0, 3.0))
-    assert follower.route is not first  # planned again
+    assert follower.route is first and follower.kept == 1  # due, but nothing new was heard: kept
+    near = first.at(2.0) + np.array([0.0, 0.3])  # an echo beside the route
+    for _ in range(3):
+        follower.steer((1.0, 3.0, 0.0), (7.0, 3.0), np.array([near]))
+    assert follower.route is not first and follower.kept == 1  # planned again, round it
     # a new goal: a new route at once
     follower.steer((1.0, 3.0, 0.0), (1.0, 5.0))
     assert follower.route is not None and np.allclose(follower.route.points[-1], (1.0, 5.0))
@@ -357,3 +361,63 @@ def test_on_the_doors_axis_the_carrot_brings_an_offset_chair_back_onto_it() -> N
     # past the middle, on the far side: still along the axis, forward (the way the route goes)
     d, phi = follower.steer((4.3, 3.05, 0.0), goal)  # type: ignore[misc]
     assert -0.2 < phi < 0.0
+
+
+def _path_cost(planner: RoutePlanner, cells: np.ndarray | list[int], factor: np.ndarray) -> float:
+    flat = np.asarray(cells, dtype=np.int64)
+    iy, ix = np.divmod(flat, planner.nx)
+    return float((np.hypot(np.diff(ix), np.diff(iy)) * factor.ravel()[flat[1:]]).sum())
+
+
+def test_a_skipped_replan_is_one_whose_echoes_change_neither_the_best_cost_nor_the_fit() -> None:
+    """The skip rule (`judge`) against the re-plan it skips, on random changes of the echoes: new
+    ones beside the route or far from it, old ones forgotten (among them a cluster that had bent
+    the route). "same": a fresh plan's way costs exactly what the route's own grid path costs now,
+    and the rectangle still fits the route; "fell": the route's path costs no more than when it was
+    planned and still fits. Each verdict occurs, and some "changed" ones are changes a kept route
+    would get wrong (the fresh way is cheaper than the route's path now, or the route's cost rose)."""
+    planner = RoutePlanner(_segments(DOOR_WALLS), [])
+    start, goal = (1.0, 1.2), (7.0, 4.6)
+    rng = np.random.default_rng(13)
+    seen = {"same": 0, "fell": 0, "changed": 0}
+    wrong_if_kept = 0
+    for k in range(80):
+        bend = np.array([2.2, 2.0]) + rng.normal(0.0, 0.15, (int(rng.integers(3, 12)), 2))  # bends the route
+        elsewhere = rng.uniform([0.3, 0.3], [7.7, 5.7], (int(rng.integers(0, 8)), 2))
+        before = np.concatenate([bend, elsewhere])
+        route = planner.plan(start, goal, before)
+        if route is None:
+            continue  # an echo in the door: no way to begin with
+        assert route.basis is not None
+        kind = k % 4
+        keep = np.ones(len(before), dtype=bool)
+        if kind == 1:
+            keep[: len(bend)] = False  # the bend forgotten: a cheaper way opens
+        elif kind >= 2:
+            keep[len(bend):] = rng.random(len(elsewhere)) > 0.5  # some of the others forgotten
+        after = before[keep]
+        if kind in (0, 3):  # one new echo at a chosen distance beside the route
+            s_m = rng.uniform(0.5, route.length_m - 0.5)
+            tangent = route.at(s_m + 0.05) - route.at(s_m - 0.05)
+            normal = np.array([-tangent[1], tangent[0]]) / max(float(np.hypot(*tangent)), 1e-9)
+            side = normal * rng.choice([0.3, 0.6, 0.9, 1.2, 1.4, 2.0, 3.0]) * rng.choice([-1.0, 1.0])
+            after = np.concatenate([after, (route.at(s_m) + side)[None, :]])
+        verdict = planner.judge(route, after)
+        seen[verdict] += 1
+        clear = planner.clearance(after)
+        factor = planner._factor(clear)
+        fresh = planner._cells(np.array(start), np.array(goal), after)
+        now = _path_cost(planner, route.basis.cells, factor)
+        fits = planner.fit.first_misfit(route.points, clear, planner._obstacles(after),
+                                        planner.settings.obstacle_radius_m) is None
+        if verdict == "same":
+            assert fresh is not None
+            assert _path_cost(planner, fresh[0], factor) == pytest.approx(now, rel=1e-9)
+            assert fits == route.fits
+        elif verdict == "fell":
+            assert now <= route.basis.cost * (1 + 1e-9) and fits and route.fits
+        else:
+            best = _path_cost(planner, fresh[0], factor) if fresh is not None else math.inf
+            wrong_if_kept += best < now * (1 - 1e-9) or now > route.basis.cost * (1 + 1e-9) or fits != route.fits
+    assert min(seen.values()) > 0, seen
+    assert wrong_if_kept > 0
