@@ -2,10 +2,13 @@
 
 Run: .venv/bin/python benchmarks/bench_route.py [--base REV] [--plans N]
 
-The previous planner (pure-Python A*) is `wheelchaird/route.py` as it was at
-REV (default: the commit before the compiled planner came in), read with
-`git show` into a temporary directory and imported from there: it lives only
-in this benchmark. Both are timed in the same process on the same inputs:
+The previous planner is `wheelchaird/route.py` and the `route_*.py` modules
+beside it as they were at REV (default: the commit before the compiled
+planner came in, the pure-Python A*; `--base main` for the planner on main),
+read with `git show` into a temporary package and imported from there: it
+lives only in this benchmark. Both are timed (CPU time, `time.process_time`:
+steadier than wall time on a shared machine) in the same process on the same
+inputs:
 
 - start-up: building the planner for the map (best and median of 5);
 - plan, field kept: the daemon's common case, the same goal and no new
@@ -15,7 +18,11 @@ in this benchmark. Both are timed in the same process on the same inputs:
   points near the straight line (a new cost grid every time: the new
   planner searches its field again);
 - unreachable: a goal fenced in by echoes, against the same goal with a
-  gap in the fence (reachable).
+  gap in the fence (reachable);
+- the daemon's re-plans: every plan the route follower made in one
+  lock-step run of paper-fig12 (this tree's daemon, its remembered echoes as
+  they were), replayed on both planners, best of 3 per plan; with how many
+  of the re-plans due that run the follower kept (`RoutePlanner.judge`).
 
 Printed: p50 / p99 / max in ms for each planner and the ratio old / new of
 the p50. Figures, no asserts; the targets (issue 13) are printed beside them.
@@ -24,7 +31,8 @@ the p50. Figures, no asserts; the targets (issue 13) are printed beside them.
 from __future__ import annotations
 
 import argparse
-import importlib.util
+import importlib
+import inspect
 import subprocess
 import sys
 import tempfile
@@ -41,6 +49,7 @@ from wheelchaird.route import RoutePlanner, RouteSettings
 ROOT = Path(__file__).resolve().parent.parent
 MAP = ROOT / "config" / "maps" / "cluttered-hall.toml"
 START, GOAL = (-5.0, -5.0), (8.5, 9.5)  # paper-fig12.toml
+FIG12 = ROOT / "config" / "scenarios" / "paper-fig12.toml"
 
 
 def _git(*args: str) -> str:
@@ -53,21 +62,59 @@ def default_base() -> str:
 
 
 def load_old(rev: str, tmp: Path) -> Any:
-    source = _git("show", f"{rev}:wheelchaird/route.py")
-    path = tmp / "route_previous.py"
-    path.write_text(source + "\n")
-    spec = importlib.util.spec_from_file_location("route_previous", path)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["route_previous"] = module
-    spec.loader.exec_module(module)
-    return module
+    """`wheelchaird/route.py` at REV, with the `wheelchaird.route_*` modules it imports taken from REV too."""
+    names = [Path(f).stem for f in _git("ls-tree", "--name-only", rev, "wheelchaird/").splitlines()
+             if Path(f).name.startswith("route") and f.endswith(".py")]
+    package = tmp / "route_previous"
+    package.mkdir()
+    (package / "__init__.py").write_text("")
+    for name in names:
+        source = _git("show", f"{rev}:wheelchaird/{name}.py")
+        for other in names:
+            source = source.replace(f"wheelchaird.{other} ", f"route_previous.{other} ").replace(
+                f"wheelchaird.{other}\n", f"route_previous.{other}\n")
+        (package / f"{name}.py").write_text(source + "\n")
+    sys.path.insert(0, str(tmp))
+    try:
+        return importlib.import_module("route_previous.route")
+    finally:
+        sys.path.remove(str(tmp))
+
+
+def daemon_plans(scenario: Path) -> tuple[list[tuple[Any, Any, Any, Any]], int, int]:
+    """(the (start, goal, echoes, doors entered) of every plan the route follower made in one
+    lock-step run of the scenario, the re-plans it kept, the plans it made)."""
+    import wheelchaird.route as route_module
+    from wheelchaird import emulate
+    from wheelchaird.config import DEFAULT_CONFIG, load_config
+    from wheelchaird.telemetry import TelemetryWriter
+
+    calls: list[tuple[Any, Any, Any, Any]] = []
+    original = route_module.RoutePlanner.plan
+
+    def recorded(self: Any, start: Any, goal: Any, obstacles: Any = None, entered: Any = frozenset()) -> Any:
+        calls.append((tuple(start), tuple(goal), None if obstacles is None else np.array(obstacles), entered))
+        return original(self, start, goal, obstacles, entered)
+
+    route_module.RoutePlanner.plan = recorded  # type: ignore[method-assign]
+    try:
+        with tempfile.TemporaryDirectory() as tmp, TelemetryWriter(Path(tmp) / "t.jsonl", keep_previous=0) as writer:
+            run = emulate.EmulatedRun(load_config(DEFAULT_CONFIG), scenario, fast=True, telemetry=writer)
+            try:
+                run.begin()
+                run.run()
+            finally:
+                run.finish()
+    finally:
+        route_module.RoutePlanner.plan = original  # type: ignore[method-assign]
+    router = run.daemon.router
+    return calls, int(getattr(router, "kept", 0)), len(calls)
 
 
 def timed(fn: Callable[[], Any]) -> tuple[float, Any]:
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     out = fn()
-    return (time.perf_counter() - t0) * 1000.0, out
+    return (time.process_time() - t0) * 1000.0, out
 
 
 def stats(ms: list[float]) -> str:
@@ -140,6 +187,26 @@ def main(argv: list[str] | None = None) -> int:
         case("unreachable goal (fenced in by echoes)", [(starts[k], GOAL, ring) for k in range(n)],
              ", target: no more than a reachable one")
         case("the same goal reachable (a gap in the fence)", [(starts[k], GOAL, gap) for k in range(n)], "")
+
+        calls, kept, made = daemon_plans(FIG12)
+        print(f"\nthe daemon's re-plans in one lock-step run of {FIG12.name} (this tree's daemon: {made} plans, "
+              f"{kept} due re-plans kept), replayed, best of 3 each")
+        p50 = {}
+        for name, module in (("previous", old_mod), ("new", None)):
+            cls = module.RoutePlanner if module is not None else RoutePlanner
+            settings = module.RouteSettings() if module is not None else RouteSettings()
+            doors = "entered" in inspect.signature(cls.plan).parameters  # the A* planner had no doors
+            best = None
+            for _ in range(3):
+                planner = cls(segments, polygons, settings)  # a fresh planner: the goal's first plan included
+                ms = []
+                for start, goal, obstacles, entered in calls:
+                    args = (start, goal, obstacles, entered) if doors else (start, goal, obstacles)
+                    ms.append(timed(lambda: planner.plan(*args))[0])
+                best = ms if best is None else list(np.minimum(best, ms))
+            p50[name] = float(np.percentile(best, 50))
+            print(f"  {name:9s} {stats(best)}   total {sum(best):7.1f} ms")
+        print(f"  ratio previous / new (p50): {p50['previous'] / p50['new']:.1f}x")
     return 0
 
 

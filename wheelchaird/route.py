@@ -255,9 +255,9 @@ class RoutePlanner:
         Echoes only raise costs, so the map's field `static` is a lower bound of the cost to go:
         when they leave the map's route from the start as dear as it was, it is still the
         cheapest and nothing is searched. Otherwise an A* from the start with `static` as its
-        heuristic (`CostFields.toward`), bounded by a small detour first, then by what the map's
-        route costs among the echoes (a way that exists) or, when the echoes block it, by
-        nothing. Exact in every case; the way is kept for these echoes and this start cell."""
+        heuristic in a window round the echoes, or one search of the whole grid when that window
+        cannot tell (`CostFields.toward`). Exact in every case; the way is kept for these echoes
+        and this start cell."""
         key = (goal_i, obs.tobytes(), start_i)
         if key in self._ways:
             self._ways.move_to_end(key)
@@ -270,15 +270,7 @@ class RoutePlanner:
         known = float((steps * flat[np.asarray(cells[1:], dtype=int)]).sum()) if len(cells) > 1 else 0.0
         c0 = float(static.cost[start_i])
         if known > c0 * (1.0 + 1e-9) + 1e-9:  # else: the map's route is as dear as ever, still the cheapest
-            assert self._static_factor is not None
-            excess = known - c0
-            way = None
-            for bound in sorted({min(0.1 * c0 + 10.0, excess), excess if math.isfinite(excess) else math.inf}):
-                way = self.fields.toward(static, self._static_factor, factor, changed, start_i,
-                                         bound * (1.0 + 1e-9) + 1e-9)
-                if way is not None:
-                    break
-            cells = way
+            cells = self.fields.toward(static, factor, changed, start_i)
         self._ways[key] = cells
         while len(self._ways) > 4:
             self._ways.popitem(last=False)
@@ -361,7 +353,8 @@ class RoutePlanner:
         and none that went could open a cheaper way), "fell" (as "same", but an echo that went may
         open a cheaper way: the route is as safe as it was, perhaps no longer the shortest), or
         "changed" (plan again; also when echoes went from round a route the rectangle did not fit,
-        or the plain route that replaced a door-shaped one that did not: the fit may change). Exact, and conservative: see docs/navigation.md.
+        or the plain route that replaced a door-shaped one that did not: the fit may change).
+        Exact, and conservative: see docs/navigation.md.
 
         An echo only lowers clearance within `cap_m` + its radius of it, and those readings matter
         only below `prefer_m` (the cost), the string pulling's need (at most `prefer_m`) or the
@@ -485,18 +478,26 @@ class RouteFollower:
         self.route = None
         self._age = 0
 
-    def _still_best(self, obstacles: np.ndarray | None, off: float) -> bool:
+    def _still_best(self, obstacles: np.ndarray | None, xy: tuple[float, float]) -> bool:
         """Whether the re-plan now due may be skipped (`RoutePlanner.judge`): the route was planned
         round the echoes (not the map's route for a chair walled in, not one the rectangle does not
-        fit), with the doors turned at since, the chair is on it, and the echoes heard since change
-        nothing it is ("same"); or they only removed echoes ("fell": the route keeps its clearance
-        and fit, the governor checks every command, only a shorter way may have opened), then for
-        at most `replan_every` cycles more."""
+        fit), with the doors turned at since; the echoes heard since change nothing it is ("same"),
+        or they only removed echoes ("fell": the route keeps its clearance and fit, the governor
+        checks every command, only a shorter way may have opened), then for at most
+        `replan_every` cycles more. And only where a plan from where the chair is now would follow
+        the kept route: the chair on it (within two cells), more than twice `lookahead_m` of it
+        still to go, and no door within `approach_m` + `exit_m` (a route is shaped at a door by
+        where it starts, and one planned past a door no longer follows its axis)."""
         s = self.settings
-        if (self.route is None or not self._planned_clean or self._planned_entered != frozenset(self._turned)
-                or off > 2.0 * s.cell_m + s.lookahead_m / 2.0):
+        route = self.route
+        if route is None or not self._planned_clean or self._planned_entered != frozenset(self._turned):
             return False
-        verdict = self.planner.judge(self.route, obstacles)
+        _, remaining, off = route.carrot(xy, s.lookahead_m)
+        here = np.asarray(xy, dtype=float)
+        if off > 2.0 * s.cell_m or remaining < 2.0 * s.lookahead_m or any(
+                float(np.hypot(*(d.middle - here))) < s.approach_m + s.exit_m for d in self.planner.doors):
+            return False
+        verdict = self.planner.judge(route, obstacles)
         return verdict == "same" or (verdict == "fell" and self._planned_age < 2 * s.replan_every)
 
     def no_route(self, t_s: float) -> str | None:
@@ -521,7 +522,7 @@ class RouteFollower:
         if self.route is not None:
             _, _, off = self.route.carrot((x, y), s.lookahead_m)
         due = self.route is None or self._age >= s.replan_every or off > 2.0 * s.cell_m + s.lookahead_m / 2.0
-        if due and self._still_best(obstacles, off):
+        if due and self._still_best(obstacles, (x, y)):
             self._age = 0  # the route is what a plan would choose (or as safe, for a while): kept
             self.kept += 1
             due = False

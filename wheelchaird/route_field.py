@@ -87,8 +87,6 @@ class CostFields:
         self._keep = keep
         self._cache: OrderedDict[tuple[int, tuple], Field] = OrderedDict()
         self.searches = 0  # how many Dijkstra runs (for tests and benchmarks)
-        self._mate: np.ndarray | None = None  # entry (v, u) -> the entry (u, v) (built at the first `toward`)
-        self._reduced: tuple[Field, np.ndarray, np.ndarray] | None = None  # (static field, its factor, weights)
         self._windows: dict[tuple[int, int], tuple[np.ndarray, ...]] = {}
 
     def field(self, key: tuple, goal: int, factor_of: Callable[[], np.ndarray]) -> Field:
@@ -121,32 +119,33 @@ class CostFields:
         cost, pred = dijkstra(graph, directed=True, indices=int(goal), return_predecessors=True)
         return Field(int(goal), cost, pred)
 
-    def toward(self, static: Field, static_factor: np.ndarray, factor: np.ndarray, changed: np.ndarray, start: int,
-               limit: float, margin: int = 10) -> list[int] | None:
+    def toward(self, static: Field, factor: np.ndarray, changed: np.ndarray, start: int, margin: int = 10
+               ) -> list[int] | None:
         """The cheapest way from `start` to the static field's goal on the cost factors `factor`
-        (ny, nx), which are nowhere below `static_factor` (the factors `static` was computed on) and
-        differ from them only at the flat cells `changed`; None when it costs more than
-        `static.cost[start] + limit` (or there is none).
+        (ny, nx), which are nowhere below the factors `static` was computed on and differ from them
+        only at the flat cells `changed` (None: there is none).
 
-        A* with the map's exact cost to go h = `static.cost` as its heuristic, run as scipy's
-        Dijkstra from the start over the reduced costs w(u -> v) - h(u) + h(v) (never negative: h
-        is consistent, as no factor is below the map's), first in a window round the start and
-        the changed cells (`margin` cells wide beyond them) whose border cells end the search with
-        the map's cost to go: any way leaves the window through a border cell b, so it costs at
-        least the window's way to b plus h(b). The cheapest such end is the answer when the map's
-        route from it meets no changed cell (then it costs h(b)); else the whole grid is searched."""
-        self.searches += 1
+        First an A* with the map's exact cost to go h = `static.cost` as its heuristic, run as
+        scipy's Dijkstra from the start over the reduced costs w(u -> v) - h(u) + h(v) (never
+        negative: h is consistent, as no factor is below the map's), in a window round the start
+        and the changed cells (`margin` cells beyond them) whose border cells end the search with
+        the map's cost to go: any way leaves the window through a border cell b (or ends at the
+        goal in it), so it costs at least the window's way to b plus h(b). The cheapest such end
+        is the answer when the map's route from it meets no changed cell (then it costs h(b)).
+        Else, or when the window would be over a third of the grid, one Dijkstra from the goal over the
+        whole grid (a goal walled off ends it with the goal's own region)."""
         flat = np.ascontiguousarray(factor, dtype=float).ravel()
         changed = np.asarray(changed, dtype=np.int64)
         if len(changed):
             cy, cx = np.divmod(np.append(changed, start), self.nx)
             x0, x1 = _span(int(cx.min()) - margin, int(cx.max()) + margin + 1, self.nx)
             y0, y1 = _span(int(cy.min()) - margin, int(cy.max()) + margin + 1, self.ny)
-            if (x1 - x0) * (y1 - y0) < len(flat) // 2:
-                found = self._toward_window(static, flat, changed, start, limit, (x0, x1, y0, y1))
+            if (x1 - x0) * (y1 - y0) <= len(flat) // 3:
+                self.searches += 1
+                found = self._toward_window(static, flat, changed, start, (x0, x1, y0, y1))
                 if found is not False:
                     return found  # type: ignore[return-value]
-        return self._toward_grid(static, static_factor, flat, changed, start, limit)
+        return self.search(factor, static.goal).path(start)
 
     def _window_graph(self, wx: int, wy: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(rows, columns, step lengths, CSR row pointers, each local cell's flat offset) of the
@@ -169,7 +168,7 @@ class CostFields:
             self._windows.pop(next(iter(self._windows)))
         return out
 
-    def _toward_window(self, static: Field, flat: np.ndarray, changed: np.ndarray, start: int, limit: float,
+    def _toward_window(self, static: Field, flat: np.ndarray, changed: np.ndarray, start: int,
                        win: tuple[int, int, int, int]) -> list[int] | None | bool:
         """`toward` inside the window (x0, x1, y0, y1); False when the window cannot tell."""
         x0, x1, y0, y1 = win
@@ -188,10 +187,10 @@ class CostFields:
         graph = csr_matrix((np.maximum(w, 0.0), v, indptr), shape=(wx * wy, wx * wy))
         sy, sx = divmod(int(start), self.nx)
         s_local = (sy - y0) * wx + (sx - x0)
-        dist, pred = dijkstra(graph, directed=True, indices=s_local, return_predecessors=True, limit=limit)
+        dist, pred = dijkstra(graph, directed=True, indices=s_local, return_predecessors=True)
         ends = np.flatnonzero(border & np.isfinite(dist))
         if not len(ends):
-            return None  # nothing within the bound leaves the window: no way within the bound at all
+            return None  # walled in within the window: no way at all
         best = int(ends[np.argmin(dist[ends])])
         tail = static.path(int(cells[best]))
         if tail is None:
@@ -204,40 +203,3 @@ class CostFields:
         while out[-1] != s_local:
             out.append(int(pred[out[-1]]))
         return [int(c) for c in cells[np.asarray(out[::-1])]] + tail[1:]
-
-    def _toward_grid(self, static: Field, static_factor: np.ndarray, flat: np.ndarray, changed: np.ndarray,
-                     start: int, limit: float) -> list[int] | None:
-        """`toward` over the whole grid (the map's reduced weights kept per static field)."""
-        h = static.cost
-        if self._reduced is None or self._reduced[0] is not static:
-            fs = np.ascontiguousarray(static_factor, dtype=float).ravel()
-            self._reduced = (static, fs, self._reduce(fs, h, np.arange(len(self._indices))))
-        weights = self._reduced[2].copy()
-        if len(changed):
-            if self._mate is None:
-                n = self.nx * self.ny
-                keys = self._rows.astype(np.int64) * n + self._indices
-                self._mate = np.searchsorted(keys, self._indices.astype(np.int64) * n + self._rows)
-            counts = self._indptr[changed + 1] - self._indptr[changed]
-            starts = np.repeat(self._indptr[changed] - np.concatenate([[0], np.cumsum(counts)[:-1]]), counts)
-            into = self._mate[starts + np.arange(int(counts.sum()))]  # the steps into the changed cells
-            weights[into] = self._reduce(flat, h, into)
-        graph = csr_matrix((weights, self._indices, self._indptr), shape=(len(flat), len(flat)))
-        goal = static.goal
-        _, pred = dijkstra(graph, directed=True, indices=int(start), return_predecessors=True, limit=limit)
-        if pred[goal] < 0 and goal != start:
-            return None
-        out = [goal]
-        while out[-1] != start:
-            out.append(int(pred[out[-1]]))
-        return out[::-1]
-
-    def _reduce(self, flat: np.ndarray, h: np.ndarray, entries: np.ndarray) -> np.ndarray:
-        """The forward steps' reduced costs at `entries`: step u -> v (u the row, v the column) costs
-        its length times v's factor, less h(u), plus h(v); `inf` where either cell cannot reach the goal."""
-        u, v = self._rows[entries], self._indices[entries]
-        hu, hv = h[u], h[v]
-        with np.errstate(invalid="ignore"):
-            w = self._steps[entries] * flat[v] + hv - hu
-        w[~(np.isfinite(hu) & np.isfinite(hv))] = np.inf
-        return np.maximum(w, 0.0)
