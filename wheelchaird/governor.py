@@ -97,6 +97,11 @@ _RAMP_DT_S = 0.05
 _RAMP_MAX_STEPS = 80
 # Fractions of the commanded speed tried, fastest first, before the governor gives up and stops.
 _SCALES = (1.0, 0.75, 0.5, 0.3, 0.15)
+# Motions (and ramps) kept for the next check of the same command, and the slack of the "near the
+# path" test (m): far above any rounding of body-frame coordinates, far below any clearance.
+_PATHS_KEPT = 64
+_RAMPS_KEPT = 64
+_REACH_SLACK_M = 1e-6
 
 
 class SweptRegion:
@@ -110,6 +115,11 @@ class SweptRegion:
     straight ahead it is the corridor |y| <= width/2 + margin, front edge <= x <=
     front edge + stop distance; straight back the same behind the chair; on the
     spot, the arcs that the corners sweep.
+
+    Computed once per command and travel (`path`, kept for the cycle's few
+    commands), and only for the points near enough to the path to be reached:
+    a point farther than the footprint's half-diagonal from every sampled pose
+    cannot lie inside it (`near_path`), whatever the rounding.
     """
 
     def __init__(self, footprint: Footprint, track_m: float, stop_distance_m: float, margin_m: float) -> None:
@@ -117,70 +127,145 @@ class SweptRegion:
         self.track_m = track_m
         self.stop_distance_m = stop_distance_m
         self.margin_m = margin_m
+        self._shape: tuple[object, ...] = ()
+        self._paths: dict[tuple[float, float, float | None], _Path | None] = {}
 
-    def _inside(self, points: np.ndarray, margin_m: float) -> np.ndarray:
-        fp = self.footprint
-        half = fp.width / 2.0 + margin_m
-        return (
-            (points[..., 0] >= fp.back_x)
-            & (points[..., 0] <= fp.front_x)
-            & (np.abs(points[..., 1]) <= half)
-        )
+    def _geometry(self) -> tuple[np.ndarray, np.ndarray, float]:
+        """The corners widened sideways by the margin (x, y) and the widened half-diagonal;
+        rebuilt when the footprint, the track, the stop distance or the margin changed."""
+        shape = self._shape
+        if not shape or shape[0] is not self.footprint or shape[1:] != (self.track_m, self.stop_distance_m, self.margin_m):
+            shape = (self.footprint, self.track_m, self.stop_distance_m, self.margin_m)
+            corners = self.footprint.corners()
+            corners[:, 1] = np.sign(corners[:, 1]) * (np.abs(corners[:, 1]) + self.margin_m)
+            fp = self.footprint
+            reach = math.hypot(max(abs(fp.front_x), abs(fp.back_x)), fp.width / 2.0 + self.margin_m)
+            self._corners = (corners[:, 0].copy(), corners[:, 1].copy(), reach)
+            self._paths = {}
+            self._shape = shape
+        return self._corners
 
     def fastest_point_m_s(self, left_m_s: float, right_m_s: float) -> float:
         """Speed of the footprint's fastest point (one of its widened corners) for this command."""
         v = (left_m_s + right_m_s) / 2.0
         omega = (right_m_s - left_m_s) / self.track_m
-        corners = self.footprint.corners()
-        corners[:, 1] = np.sign(corners[:, 1]) * (np.abs(corners[:, 1]) + self.margin_m)
-        return float(np.hypot(v - omega * corners[:, 1], omega * corners[:, 0]).max())
+        cx, cy, _ = self._geometry()
+        # speed of each corner: |(v - omega*y, omega*x)|; the fastest point of a
+        # rectangle on a rigid motion is one of its corners
+        return float(np.hypot(v - omega * cy, omega * cx).max())
+
+    def path(self, left_m_s: float, right_m_s: float, travel_m: float | None = None) -> _Path | None:
+        """The sampled future poses of this motion over `travel_m` (default: the stop distance) of
+        travel of the fastest footprint point; None when the footprint does not move."""
+        self._geometry()
+        key = (left_m_s, right_m_s, travel_m)
+        if key in self._paths:
+            return self._paths[key]
+        fastest = self.fastest_point_m_s(left_m_s, right_m_s)
+        found: _Path | None = None
+        if not fastest < _EPS_SPEED:
+            v = (left_m_s + right_m_s) / 2.0
+            omega = (right_m_s - left_m_s) / self.track_m
+            tau_max = (self.stop_distance_m if travel_m is None else travel_m) / fastest
+            taus = np.linspace(0.0, tau_max, _TRAVEL_SAMPLES + 1)
+            theta = omega * taus
+            if abs(omega) < 1e-9:
+                xs = v * taus
+                ys = np.zeros_like(taus)
+            else:
+                radius = v / omega
+                xs = radius * np.sin(theta)
+                ys = radius * (1.0 - np.cos(theta))
+            found = _Path(xs, ys, np.cos(theta), np.sin(theta))
+        if len(self._paths) >= _PATHS_KEPT:
+            self._paths.clear()
+        self._paths[key] = found
+        return found
 
     def hits(self, left_m_s: float, right_m_s: float, points: np.ndarray, travel_m: float | None = None) -> np.ndarray:
         """For each point (N x 2, body frame now), whether the motion would reach it within
         `travel_m` of travel of the fastest footprint point (default: the stop distance)."""
         points = np.asarray(points, dtype=float).reshape(-1, 2)
-        v = (left_m_s + right_m_s) / 2.0
-        omega = (right_m_s - left_m_s) / self.track_m
-        corners = self.footprint.corners()
-        corners[:, 1] = np.sign(corners[:, 1]) * (np.abs(corners[:, 1]) + self.margin_m)
-        # speed of each corner: |(v - omega*y, omega*x)|; the fastest point of a
-        # rectangle on a rigid motion is one of its corners
-        speeds = np.hypot(v - omega * corners[:, 1], omega * corners[:, 0])
-        fastest = float(speeds.max())
-        if fastest < _EPS_SPEED or len(points) == 0:
-            return np.zeros(len(points), dtype=bool)
-        tau_max = (self.stop_distance_m if travel_m is None else travel_m) / fastest
-        taus = np.linspace(0.0, tau_max, _TRAVEL_SAMPLES + 1)
-        theta = omega * taus
-        if abs(omega) < 1e-9:
-            xs = v * taus
-            ys = np.zeros_like(taus)
-        else:
-            radius = v / omega
-            xs = radius * np.sin(theta)
-            ys = radius * (1.0 - np.cos(theta))
+        hit = np.zeros(len(points), dtype=bool)
+        if not len(points):
+            return hit
+        found = self.path(left_m_s, right_m_s, travel_m)
+        if found is None:
+            return hit
+        fp = self.footprint
+        near = found.near_path(points, self._geometry()[2])
+        if not near.any():
+            return hit
+        px, py = points[near, 0], points[near, 1]
         # p in the future body frame: R(-theta) (p - [x, y])
-        dx = points[None, :, 0] - xs[:, None]
-        dy = points[None, :, 1] - ys[:, None]
-        c = np.cos(theta)[:, None]
-        s = np.sin(theta)[:, None]
-        future = np.stack([c * dx + s * dy, -s * dx + c * dy], axis=-1)
+        dx = px[None, :] - found.xs[:, None]
+        dy = py[None, :] - found.ys[:, None]
+        c = found.c[:, None]
+        s = found.s[:, None]
+        fx = c * dx + s * dy
+        fy = np.abs(-s * dx + c * dy)
+        along = (fx >= fp.back_x) & (fx <= fp.front_x)
+        along_now = (px >= fp.back_x) & (px <= fp.front_x)
+        ay = np.abs(py)
         # Two ways to be hit, each by a point that is not already there now:
         # the footprint itself reaches it (a contact within the stop distance,
         # e.g. a corner swinging into a jamb), or the footprint widened by the
         # margin does (the corridor's clearance). A point beside the chair
         # inside the margin band stays beside it going straight: not a hit.
-        hit = np.zeros(len(points), dtype=bool)
+        sub = np.zeros(len(px), dtype=bool)
         for margin in (0.0, self.margin_m):
-            now = self._inside(points, margin)
-            hit |= self._inside(future, margin).any(axis=0) & ~now
+            half = fp.width / 2.0 + margin
+            now = along_now & (ay <= half)
+            sub |= (along & (fy <= half)).any(axis=0) & ~now
+        hit[near] = sub
         return hit
+
+
+@dataclass(frozen=True)
+class _Path:
+    """Sampled poses of a motion (body frame now): positions and the cosine and sine of the heading."""
+
+    xs: np.ndarray
+    ys: np.ndarray
+    c: np.ndarray
+    s: np.ndarray
+
+    def near_path(self, points: np.ndarray, reach_m: float) -> np.ndarray:
+        """Which points lie within the box of the sampled positions widened by `reach_m` (+ 1 um for
+        the rounding): the others are farther than `reach_m` from every pose, so outside a footprint
+        whose half-diagonal that is, at every pose (comparisons with NaN are false: not near)."""
+        r = reach_m + _REACH_SLACK_M
+        x, y = points[:, 0], points[:, 1]
+        return (x >= self.xs.min() - r) & (x <= self.xs.max() + r) & (y >= self.ys.min() - r) & (y <= self.ys.max() + r)
 
 
 def echo_arc(mount: SonarMount, range_m: float, samples: int = _ARC_SAMPLES) -> np.ndarray:
     """The points (body frame) where an echo at range_m could come from: its arc in the beam."""
-    angles = mount.theta + np.linspace(-mount.half_angle, mount.half_angle, samples)
-    return np.stack([mount.x + range_m * np.cos(angles), mount.y + range_m * np.sin(angles)], axis=-1)
+    return echo_arcs([mount], [range_m], samples)
+
+
+def _spread(half_angle: float, samples: int) -> np.ndarray:
+    key = (half_angle, samples)
+    spread = _SPREADS.get(key)
+    if spread is None:
+        if len(_SPREADS) >= 64:
+            _SPREADS.clear()
+        spread = _SPREADS[key] = np.linspace(-half_angle, half_angle, samples)
+    return spread
+
+
+_SPREADS: dict[tuple[float, int], np.ndarray] = {}
+
+
+def echo_arcs(mounts: Sequence[SonarMount], ranges_m: Sequence[float], samples: int = _ARC_SAMPLES) -> np.ndarray:
+    """`echo_arc` of each (mount, range) pair, one after the other ((len x samples) x 2)."""
+    if not len(mounts):
+        return np.zeros((0, 2))
+    angles = np.array([m.theta for m in mounts])[:, None] + np.array([_spread(m.half_angle, samples) for m in mounts])
+    r = np.array(ranges_m, dtype=float)[:, None]
+    xs = np.array([m.x for m in mounts])[:, None] + r * np.cos(angles)
+    ys = np.array([m.y for m in mounts])[:, None] + r * np.sin(angles)
+    return np.stack([xs.ravel(), ys.ravel()], axis=-1)
 
 
 class Governor:
@@ -199,6 +284,8 @@ class Governor:
         self.previous = (0.0, 0.0)
         # An echo farther than this from its sensor cannot reach the swept region.
         self._relevant_m = self.travel_m(settings.max_wheel_speed_m_s, settings.max_wheel_speed_m_s) + footprint.length + footprint.width
+        self._ramps: dict[tuple[object, ...], _Ramp] = {}
+        self._ramps_for: tuple[object, float] = (None, math.nan)
 
     def reset(self, left_m_s: float = 0.0, right_m_s: float = 0.0) -> None:
         """Forget the ramp (after a stop, a fault or manual driving: start from what the wheels do)."""
@@ -213,55 +300,90 @@ class Governor:
     def ramp_trajectory(self, command: tuple[float, float]) -> np.ndarray:
         """Poses (M x 3, body frame now) the chair really goes through: the wheels ramp at the
         acceleration limit from the previous command (where the board's ramp has taken them by
-        now) towards `command` for one period, then brake to a stop."""
+        now) towards `command` for one period, then brake to a stop. (Read-only: it is kept
+        for the next cycle that asks the same.)"""
+        return self._ramp(command).poses
+
+    def _ramp(self, command: tuple[float, float]) -> _Ramp:
         s = self.settings
-        a_step = s.max_accel_m_s2 * _RAMP_DT_S
         track = self.region.track_m
-        vl, vr = self.previous
+        if self._ramps_for[0] is not s or self._ramps_for[1] != track:
+            self._ramps = {}
+            self._ramps_for = (s, track)
+        (vl, vr), (cl, cr) = self.previous, command
+        # a signed zero is a key of its own: the poses are returned as computed from it
+        key = (vl, vr, cl, cr, _negative_zero(vl), _negative_zero(vr), _negative_zero(cl), _negative_zero(cr))
+        ramp = self._ramps.get(key)
+        if ramp is not None:
+            return ramp
+        a_step = s.max_accel_m_s2 * _RAMP_DT_S
+        period, dt = s.period_s, _RAMP_DT_S
         x = y = th = 0.0
-        poses = [(0.0, 0.0, 0.0)]
+        xs, ys, ths = [0.0], [0.0], [0.0]
         t = 0.0
         for _ in range(_RAMP_MAX_STEPS):
-            target = command if t < s.period_s else (0.0, 0.0)
-            if t >= s.period_s and vl == 0.0 and vr == 0.0:
-                break
-            nl = min(max(target[0], vl - a_step), vl + a_step)
-            nr = min(max(target[1], vr - a_step), vr + a_step)
+            # the target: the command for one period, then rest; each wheel moves towards it by
+            # at most a_step (min(max(target, lo), hi), written out: the same floats, signed zeros too)
+            if t < period:
+                tl, tr = cl, cr
+            else:
+                if vl == 0.0 and vr == 0.0:
+                    break
+                tl = tr = 0.0
+            lo = vl - a_step
+            m = lo if lo > tl else tl
+            hi = vl + a_step
+            nl = hi if hi < m else m
+            lo = vr - a_step
+            m = lo if lo > tr else tr
+            hi = vr + a_step
+            nr = hi if hi < m else m
             v = (vl + nl + vr + nr) / 4.0
             w = ((vr + nr) - (vl + nl)) / (2.0 * track)
-            mid = th + 0.5 * w * _RAMP_DT_S
-            x += v * _RAMP_DT_S * math.cos(mid)
-            y += v * _RAMP_DT_S * math.sin(mid)
-            th += w * _RAMP_DT_S
-            poses.append((x, y, th))
+            mid = th + 0.5 * w * dt
+            x += v * dt * math.cos(mid)
+            y += v * dt * math.sin(mid)
+            th += w * dt
+            xs.append(x)
+            ys.append(y)
+            ths.append(th)
             vl, vr = nl, nr
-            t += _RAMP_DT_S
-        return np.array(poses)
+            t += dt
+        poses = np.array([xs, ys, ths]).T
+        poses.flags.writeable = False
+        heading = poses[:, 2]
+        ramp = _Ramp(poses, _Path(poses[:, 0], poses[:, 1], np.cos(heading), np.sin(heading)))
+        if len(self._ramps) >= _RAMPS_KEPT:
+            self._ramps.clear()
+        self._ramps[key] = ramp
+        return ramp
 
     def ramp_contact(self, command: tuple[float, float], points: np.ndarray) -> bool:
         """Whether the footprint (widened by the margin) meets any point along `ramp_trajectory`."""
         if not len(points):
             return False
-        poses = self.ramp_trajectory(command)
-        c = np.cos(poses[:, 2])[:, None]
-        sn = np.sin(poses[:, 2])[:, None]
-        dx = points[None, :, 0] - poses[:, 0][:, None]
-        dy = points[None, :, 1] - poses[:, 1][:, None]
-        future = np.stack([c * dx + sn * dy, -sn * dx + c * dy], axis=-1)
+        track = self._ramp(command).path
+        fp = self.region.footprint
+        widest = self.settings.lateral_margin_m
         # The margin all round here: the pose the walls are placed by is an estimate.
-        for margin in (0.0, self.settings.lateral_margin_m):
-            now = self._inside_all_round(points, margin)
-            if (self._inside_all_round(future, margin).any(axis=0) & ~now).any():
+        reach = math.hypot(max(abs(fp.front_x + widest), abs(fp.back_x - widest)), fp.width / 2.0 + widest)
+        near = track.near_path(points, reach)
+        if not near.any():
+            return False
+        px, py = points[near, 0], points[near, 1]
+        c = track.c[:, None]
+        sn = track.s[:, None]
+        dx = px[None, :] - track.xs[:, None]
+        dy = py[None, :] - track.ys[:, None]
+        fx = c * dx + sn * dy
+        fy = np.abs(-sn * dx + c * dy)
+        ay = np.abs(py)
+        for margin in (0.0, widest):
+            back, front, half = fp.back_x - margin, fp.front_x + margin, fp.width / 2.0 + margin
+            now = (px >= back) & (px <= front) & (ay <= half)
+            if (((fx >= back) & (fx <= front) & (fy <= half)).any(axis=0) & ~now).any():
                 return True
         return False
-
-    def _inside_all_round(self, points: np.ndarray, margin_m: float) -> np.ndarray:
-        fp = self.region.footprint
-        return (
-            (points[..., 0] >= fp.back_x - margin_m)
-            & (points[..., 0] <= fp.front_x + margin_m)
-            & (np.abs(points[..., 1]) <= fp.width / 2.0 + margin_m)
-        )
 
     def travel_m(self, left_m_s: float, right_m_s: float) -> float:
         """How far the fastest footprint point may go before the chair can have stopped:
@@ -270,20 +392,32 @@ class Governor:
         v = self.region.fastest_point_m_s(left_m_s, right_m_s)
         return s.stop_distance_m + v * s.period_s + v * v / (2.0 * s.max_accel_m_s2)
 
+    def _echoes(self, ranges_m: Sequence[float | None], explained: Sequence[bool] | None,
+                mounts: Sequence[SonarMount] | None) -> tuple[list[int], np.ndarray]:
+        """The sensors whose echo may lie in a swept region (read, near enough, not explained by the
+        map), and their arcs one after the other (`_ARC_SAMPLES` rows each)."""
+        skip = explained if explained is not None else [False] * len(self.sonars)
+        sonars = self.sonars if mounts is None else mounts
+        used = [(i, m, r) for i, (m, r, known) in enumerate(zip(sonars, ranges_m, skip))
+                if r is not None and not r > self._relevant_m and not known]
+        return [i for i, _, _ in used], echo_arcs([m for _, m, _ in used], [r for _, _, r in used])  # type: ignore[misc]
+
     def obstacle(self, left_m_s: float, right_m_s: float, ranges_m: Sequence[float | None],
                  travel_m: float | None = None, explained: Sequence[bool] | None = None,
                  mounts: Sequence[SonarMount] | None = None) -> int | None:
         """The index of a sensor whose echo lies in the swept region, or None. An echo the map
         `explained` is skipped: the mapped surface it came from is among the remembered points
         (the walls), exactly placed, where the echo's arc spreads across the whole beam."""
-        skip = explained if explained is not None else [False] * len(self.sonars)
-        sonars = self.sonars if mounts is None else mounts
-        for index, (mount, range_m, known) in enumerate(zip(sonars, ranges_m, skip)):
-            if range_m is None or range_m > self._relevant_m or known:
-                continue
-            if self.region.hits(left_m_s, right_m_s, echo_arc(mount, range_m), travel_m).any():
-                return index
-        return None
+        used, arcs = self._echoes(ranges_m, explained, mounts)
+        return self._first_hit(used, self.region.hits(left_m_s, right_m_s, arcs, travel_m))
+
+    @staticmethod
+    def _first_hit(used: Sequence[int], hit: np.ndarray) -> int | None:
+        """The first of the sensors `used` one of whose arc's points is hit (arcs first in `hit`)."""
+        if not len(used):
+            return None
+        per = hit[: len(used) * _ARC_SAMPLES].reshape(len(used), _ARC_SAMPLES).any(axis=1)
+        return used[int(np.argmax(per))] if per.any() else None
 
     def apply(
         self,
@@ -320,20 +454,19 @@ class Governor:
         # remembered lies within the travel to the next decision plus braking.
         if max(abs(left_m_s), abs(right_m_s)) >= _EPS_SPEED:
             blocked: int | None = None
-            skip = explained if explained is not None else [False] * len(self.sonars)
-            sonars = self.sonars if mounts is None else mounts
-            known = [echo_arc(m, r) for m, r, e in zip(sonars, ranges_m, skip)
-                     if r is not None and r <= self._relevant_m and not e]
-            if remembered is not None and len(remembered):
+            used, arcs = self._echoes(ranges_m, explained, mounts)
+            known = [arcs]
+            has_memory = remembered is not None and len(remembered) > 0
+            if has_memory:
                 known.append(np.asarray(remembered, dtype=float).reshape(-1, 2))
-            points = np.concatenate(known) if known else np.zeros((0, 2))
+            # the live echoes' arcs first, then the remembered points: each check over all at once
+            points = np.concatenate(known) if has_memory else arcs
             for scale in _SCALES:
                 l, r = left_m_s * scale, right_m_s * scale
-                travel = self.travel_m(l, r)
-                blocked = self.obstacle(l, r, ranges_m, travel, explained, mounts)
-                if blocked is None and remembered is not None and len(remembered):
-                    if self.region.hits(l, r, remembered, travel).any():
-                        blocked = -1
+                hit = self.region.hits(l, r, points, self.travel_m(l, r))
+                blocked = self._first_hit(used, hit)
+                if blocked is None and has_memory and hit[len(arcs):].any():
+                    blocked = -1
                 if blocked is None and self.ramp_contact((l, r), points):
                     blocked = -2
                 if blocked is None:
@@ -347,6 +480,18 @@ class Governor:
                 return self._zero(f"obstacle within the stopping travel ({which})")
         self.previous = (left_m_s, right_m_s)
         return GovernorResult(left_m_s, right_m_s, reason)
+
+
+def _negative_zero(x: float) -> bool:
+    return x == 0.0 and math.copysign(1.0, x) < 0.0
+
+
+@dataclass(frozen=True)
+class _Ramp:
+    """A ramp's poses (M x 3, read-only) and the same as a path for the contact check."""
+
+    poses: np.ndarray
+    path: _Path
 
 
 # A cycle in which the chair moved less than this did not age the remembered echoes.
@@ -464,7 +609,10 @@ class EchoMemory:
         """Forget what the current beams see through, confirm what they hear again from a new
         place, then remember the current echoes (except those `explained` by the map: the
         governor checks the map's walls anyway). `mounts`: where each sensor was (body frame
-        at `pose`) when its reading was fired, if not where it is mounted."""
+        at `pose`) when its reading was fired, if not where it is mounted.
+
+        Every sensor's test is one row of the same arrays (sensor x point): the same floats
+        and the same verdicts as one sensor after the other, in a tenth of the calls."""
         sonars = self.sonars if mounts is None else list(mounts)
         if not all(math.isfinite(v) for v in pose):
             self.reset()
@@ -477,41 +625,14 @@ class EchoMemory:
             keep = (self._times >= t_s - self.memory_s) | (self._confirmed & (dist <= self.hold_within_m))
             self._keep(keep & (dist <= self.forget_beyond_m))
         if len(self._points):
-            body = self._to_body(pose, self._points)
-            seen_through = np.zeros(len(body), dtype=bool)
-            confirm = np.zeros(len(body), dtype=bool)
-            for mount, range_m in zip(sonars, ranges_m):
-                if range_m is not None and not math.isfinite(range_m):
-                    continue
-                reach = (self.max_range_m * 2.0 if range_m is None else range_m) - self.clear_margin_m
-                dx, dy = body[:, 0] - mount.x, body[:, 1] - mount.y
-                rho = np.hypot(dx, dy)
-                off = np.abs(np.remainder(np.arctan2(dy, dx) - mount.theta + math.pi, math.tau) - math.pi)
-                sx, sy, sth = self._sensor_pose(pose, mount)
-                # A beam that hears nothing at a point clears it only when it looks at it from
-                # about where it was heard: a face that echoed back along one line of sight
-                # reflects a beam from far off that line away (specular), so silence from
-                # there is no evidence that the point is empty.
-                ox = self._points[:, 0] - self._origins[:, 0]
-                oy = self._points[:, 1] - self._origins[:, 1]
-                nx, ny = self._points[:, 0] - sx, self._points[:, 1] - sy
-                cos_view = (ox * nx + oy * ny) / np.maximum(np.hypot(ox, oy) * np.hypot(nx, ny), 1e-9)
-                similar = cos_view >= self._cos_same_view
-                seen_through |= (off <= 0.8 * mount.half_angle) & (rho < reach) & similar
-                if range_m is not None and range_m <= self.max_range_m:
-                    moved = (np.hypot(self._origins[:, 0] - sx, self._origins[:, 1] - sy) > self.new_view_m) | (
-                        np.abs(np.remainder(self._origins[:, 2] - sth + math.pi, math.tau) - math.pi)
-                        > self.new_view_rad)
-                    confirm |= (off <= mount.half_angle) & (np.abs(rho - range_m) <= self.confirm_m) & moved
-            self._confirmed = self._confirmed | (confirm & ~seen_through)
-            self._keep(~seen_through)
+            self._look(pose, sonars, ranges_m)
         skip = explained if explained is not None else [False] * len(self.sonars)
-        new = [(i, m, echo_arc(m, r)) for i, (m, r, known) in enumerate(zip(sonars, ranges_m, skip))
+        new = [(i, m, r) for i, (m, r, known) in enumerate(zip(sonars, ranges_m, skip))
                if r is not None and math.isfinite(r) and r <= self.max_range_m and not known]
         if new:
-            arcs = np.concatenate([arc for _, _, arc in new])
-            origins = np.concatenate([np.tile(self._sensor_pose(pose, m), (len(arc), 1)) for _, m, arc in new])
-            self._source = np.concatenate([self._source] + [np.full(len(arc), i) for i, _, arc in new])
+            arcs = echo_arcs([m for _, m, _ in new], [r for _, _, r in new])  # type: ignore[misc]
+            origins = np.repeat(np.array([self._sensor_pose(pose, m) for _, m, _ in new]), _ARC_SAMPLES, axis=0)
+            self._source = np.concatenate([self._source, np.repeat(np.array([i for i, _, _ in new]), _ARC_SAMPLES)])
             self._points = np.concatenate([self._points, self._to_world(pose, arcs)])
             self._times = np.concatenate([self._times, np.full(len(arcs), t_s)])
             self._confirmed = np.concatenate([self._confirmed, np.zeros(len(arcs), dtype=bool)])
@@ -523,11 +644,50 @@ class EchoMemory:
             flat = keys[:, 0] * 1_000_003 + keys[:, 1]
             cells, last, inverse = np.unique(flat[::-1], return_index=True, return_inverse=True)
             any_confirmed = np.zeros(len(cells), dtype=bool)
-            np.logical_or.at(any_confirmed, inverse, self._confirmed[::-1])
+            any_confirmed[inverse[self._confirmed[::-1]]] = True
             order = np.argsort(len(flat) - 1 - last)
             keep_idx = (len(flat) - 1 - last)[order]
             self._keep(keep_idx)
             self._confirmed = any_confirmed[order]
+
+    def _look(self, pose: Sequence[float], sonars: Sequence[SonarMount], ranges_m: Sequence[float | None]) -> None:
+        """Clear the points a beam looks through (from about where they were heard), and confirm
+        those a beam hears again from a new place; one row per sensor with a usable reading."""
+        rows = [(m, r) for m, r in zip(sonars, ranges_m) if r is None or math.isfinite(r)]
+        if not rows:
+            return
+        body = self._to_body(pose, self._points)
+        px, py = self._points[:, 0], self._points[:, 1]
+        ox, oy = self._origins[:, 0], self._origins[:, 1]
+        mx = np.array([m.x for m, _ in rows])[:, None]
+        my = np.array([m.y for m, _ in rows])[:, None]
+        half = np.array([m.half_angle for m, _ in rows])[:, None]
+        # what each beam reaches: its range less the margin, or twice the range limit when silent
+        reach = np.array([(self.max_range_m * 2.0 if r is None else r) - self.clear_margin_m for _, r in rows])[:, None]
+        sensor = np.array([self._sensor_pose(pose, m) for m, _ in rows])
+        sx, sy, sth = sensor[:, 0:1], sensor[:, 1:2], sensor[:, 2:3]
+        dx, dy = body[:, 0] - mx, body[:, 1] - my
+        rho = np.hypot(dx, dy)
+        off = np.abs(np.remainder(np.arctan2(dy, dx) - np.array([m.theta for m, _ in rows])[:, None] + math.pi,
+                                  math.tau) - math.pi)
+        # A beam that hears nothing at a point clears it only when it looks at it from
+        # about where it was heard: a face that echoed back along one line of sight
+        # reflects a beam from far off that line away (specular), so silence from
+        # there is no evidence that the point is empty.
+        heard_x, heard_y = px - ox, py - oy
+        nx, ny = px - sx, py - sy
+        cos_view = (heard_x * nx + heard_y * ny) / np.maximum(np.hypot(heard_x, heard_y) * np.hypot(nx, ny), 1e-9)
+        similar = cos_view >= self._cos_same_view
+        seen_through = ((off <= 0.8 * half) & (rho < reach) & similar).any(axis=0)
+        echo = [k for k, (_, r) in enumerate(rows) if r is not None and r <= self.max_range_m]
+        if echo:
+            e = np.array(echo)
+            ranges = np.array([rows[k][1] for k in echo], dtype=float)[:, None]
+            moved = (np.hypot(ox - sx[e], oy - sy[e]) > self.new_view_m) | (
+                np.abs(np.remainder(self._origins[:, 2] - sth[e] + math.pi, math.tau) - math.pi) > self.new_view_rad)
+            confirm = ((off[e] <= half[e]) & (np.abs(rho[e] - ranges) <= self.confirm_m) & moved).any(axis=0)
+            self._confirmed = self._confirmed | (confirm & ~seen_through)
+        self._keep(~seen_through)
 
     def points_body(self, pose: Sequence[float]) -> np.ndarray:
         """The remembered points in the body frame at `pose`."""
@@ -536,27 +696,34 @@ class EchoMemory:
         return self._to_body(pose, self._points)
 
     def sector_ranges(self, pose: Sequence[float], sectors: Sequence[int], front_half_angle_rad: float = 0.35,
-                      ) -> list[float | None]:
+                      body: np.ndarray | None = None) -> list[float | None]:
         """For the left, front, right sensors (indices): the nearest remembered point of each sector.
 
         A point belongs to the front sector when its bearing from the front
         sensor is within +/- front_half_angle_rad, else to the left or the
         right one; its range is its distance from that sector's sensor.
+        `body`: `points_body(pose)`, if the caller has it already.
         """
         out: list[float | None] = [None] * len(sectors)
-        body = self.points_body(pose)
+        if body is None:
+            body = self.points_body(pose)
         if not len(body):
             return out
         # only what these sensors heard: the paper's avoidance reads its own three sensors
         # (a corner ranger's echo of a door jamb would turn the chair inside the door)
-        body = body[np.isin(self._source, list(sectors))]
+        heard_by = self._source == sectors[0]
+        for index in sectors[1:]:
+            heard_by |= self._source == index
         left, front, right = (self.sonars[i] for i in sectors)
-        ahead = body[:, 0] > front.x - AHEAD_SLACK_M  # points beside the chair do not steer it
+        # points beside the chair do not steer it
+        body = body[heard_by & (body[:, 0] > front.x - AHEAD_SLACK_M)]
+        if not len(body):
+            return out
         bearing = np.arctan2(body[:, 1] - front.y, body[:, 0] - front.x)
         for slot, mount, mask in (
-            (0, left, ahead & (bearing > front_half_angle_rad)),
-            (1, front, ahead & (np.abs(bearing) <= front_half_angle_rad)),
-            (2, right, ahead & (bearing < -front_half_angle_rad)),
+            (0, left, bearing > front_half_angle_rad),
+            (1, front, np.abs(bearing) <= front_half_angle_rad),
+            (2, right, bearing < -front_half_angle_rad),
         ):
             if mask.any():
                 out[slot] = float(np.hypot(body[mask, 0] - mount.x, body[mask, 1] - mount.y).min())

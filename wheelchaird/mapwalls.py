@@ -21,6 +21,9 @@ import numpy as np
 
 from wheelchaird.governor import SonarMount
 
+# Consecutive wall points `MapWalls.near` accepts or skips together.
+CHUNK = 16
+
 
 def sample_walls(segments: np.ndarray, step_m: float) -> np.ndarray:
     """Points every `step_m` along every wall and polygon edge of the map (world frame)."""
@@ -41,16 +44,33 @@ def to_body(pose: Sequence[float], world: np.ndarray) -> np.ndarray:
 
 
 class MapWalls:
-    """The map's sampled wall points, and the two questions the cycle asks of them."""
+    """The map's sampled wall points, and the two questions the cycle asks of them.
+
+    `near` looks only at the runs of `CHUNK` consecutive points whose bounding
+    circle (centre, radius: computed once per map) comes within the radius: the
+    others cannot hold a point that near. The points it returns, and their order,
+    are those of testing every point.
+    """
 
     def __init__(self, segments: np.ndarray, step_m: float = 0.02) -> None:
         self.points = sample_walls(segments, step_m)
+        chunks = len(self.points) // CHUNK + (1 if len(self.points) % CHUNK else 0)
+        padded = np.full((chunks * CHUNK, 2), np.nan)
+        padded[: len(self.points)] = self.points
+        runs = padded.reshape(chunks, CHUNK, 2)
+        lo, hi = np.nanmin(runs, axis=1), np.nanmax(runs, axis=1)
+        self._centres = (lo + hi) / 2.0
+        self._radii = np.nanmax(np.hypot(runs[:, :, 0] - self._centres[:, None, 0],
+                                         runs[:, :, 1] - self._centres[:, None, 1]), axis=1)
 
     def near(self, pose: Sequence[float], radius_m: float = 2.0) -> np.ndarray:
         """The wall points within `radius_m` of the pose, in its body frame."""
         pts = self.points
         if not len(pts):
             return np.zeros((0, 2))
+        # a point within radius_m lies in a run whose circle comes within radius_m (+ 1 um for the rounding)
+        runs = np.hypot(self._centres[:, 0] - pose[0], self._centres[:, 1] - pose[1]) < radius_m + self._radii + 1e-6
+        pts = pts[np.repeat(runs, CHUNK)[: len(pts)]]
         near = np.hypot(pts[:, 0] - pose[0], pts[:, 1] - pose[1]) < radius_m
         return to_body(pose, pts[near])
 
@@ -73,25 +93,34 @@ class MapWalls:
         its mapped point lies 0.2 m out. The governor checks these points beside the mapped
         surface, so an explained echo is never trusted farther away than it was heard (a door
         run collided with the front sonar reading 0.11 m when only the mapped jamb was checked)."""
-        out: list[bool] = []
+        pairs = list(zip(sonars, ranges_m))
+        out = [False] * len(pairs)
         where: list[tuple[float, float]] = []
-        for mount, r in zip(sonars, ranges_m):
-            if r is None or not math.isfinite(r) or not len(body_walls):
-                out.append(False)
-                continue
-            dx, dy = body_walls[:, 0] - mount.x, body_walls[:, 1] - mount.y
-            off = np.abs(np.remainder(np.arctan2(dy, dx) - mount.theta + math.pi, math.tau) - math.pi)
-            rho = np.hypot(dx, dy)
-            ok = False
-            for half in (mount.half_angle, mount.half_angle + widen_rad):
-                inside = np.flatnonzero(off <= half)
-                if not len(inside):
+        rows = [k for k, (_, r) in enumerate(pairs) if r is not None and math.isfinite(r)] if len(body_walls) else []
+        if not rows:
+            return out, np.zeros((0, 2))
+        mounts = [pairs[k][0] for k in rows]
+        # one row per reading: each wall point seen from that sensor (bearing off its axis, distance)
+        dx = body_walls[:, 0] - np.array([m.x for m in mounts])[:, None]
+        dy = body_walls[:, 1] - np.array([m.y for m in mounts])[:, None]
+        off = np.abs(np.remainder(np.arctan2(dy, dx) - np.array([m.theta for m in mounts])[:, None] + math.pi,
+                                  math.tau) - math.pi)
+        rho = np.hypot(dx, dy)
+        # the nearest point inside the beam as mounted, then inside the widened beam: the first of the
+        # nearest, as argmin over the points inside would take it
+        tries = []
+        for half in ([m.half_angle for m in mounts], [m.half_angle + widen_rad for m in mounts]):
+            inside = off <= np.array(half)[:, None]
+            tries.append((inside.any(axis=1), np.where(inside, rho, np.inf).argmin(axis=1)))
+        for row, k in enumerate(rows):
+            mount, r = pairs[k]
+            for seen, nearest_of in tries:
+                if not seen[row]:
                     continue
-                nearest = inside[int(np.argmin(rho[inside]))]
-                if abs(float(rho[nearest]) - r) <= tolerance_m:
-                    ok = True
-                    k = float(r) / max(float(rho[nearest]), 1e-9)
-                    where.append((mount.x + k * float(dx[nearest]), mount.y + k * float(dy[nearest])))
+                nearest = int(nearest_of[row])
+                if abs(float(rho[row, nearest]) - r) <= tolerance_m:  # type: ignore[operator]
+                    out[k] = True
+                    scale = float(r) / max(float(rho[row, nearest]), 1e-9)  # type: ignore[arg-type]
+                    where.append((mount.x + scale * float(dx[row, nearest]), mount.y + scale * float(dy[row, nearest])))
                     break
-            out.append(ok)
         return out, np.array(where, dtype=float).reshape(-1, 2)

@@ -1,0 +1,1 @@
+"""Frozen earlier implementations the equivalence tests compare the present ones with."""

@@ -1,0 +1,162 @@
+"""The fast governor refuses, slows and passes exactly what the plain one did (tests/wheelchaird/reference).
+
+Random commands, ramp starts, ranges, mounts (as fired), explained flags and
+remembered points, many of them on or next to the footprint's edges and the
+swept region's reach, where a pruning or a reordered test would show first.
+Equal means equal: the same floats (bit for bit, signed zeros too), the same
+booleans, the same reasons.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from tests.wheelchaird.reference import governor_v0 as ref
+from wheelchaird.governor import Footprint, Governor, GovernorSettings, SonarMount, SweptRegion, echo_arc, echo_arcs
+
+FOOTPRINT = Footprint(length=1.1, width=0.65, axle_to_back=0.3)
+TRACK = 0.56
+# the default chair's six rangers (config/chair.toml)
+SONARS = [
+    SonarMount(0.75, 0.30, 1.05, 0.26),
+    SonarMount(0.80, 0.0, 0.0, 0.26),
+    SonarMount(0.75, -0.30, -1.05, 0.26),
+    SonarMount(-0.30, 0.0, math.pi, 0.26),
+    SonarMount(0.80, 0.25, 0.5, 0.26),
+    SonarMount(0.80, -0.25, -0.5, 0.26),
+]
+# x and y values the footprint's edges (and their margins) sit on: points exactly there, and a hair off
+EDGES = [FOOTPRINT.front_x, FOOTPRINT.back_x, FOOTPRINT.width / 2.0, -FOOTPRINT.width / 2.0,
+         FOOTPRINT.front_x + 0.05, FOOTPRINT.back_x - 0.05, FOOTPRINT.width / 2.0 + 0.05,
+         -FOOTPRINT.width / 2.0 - 0.05, 0.0]
+
+speed = st.one_of(st.floats(-0.3, 0.3), st.sampled_from([0.0, -0.0, 0.25, -0.25, 0.1, 0.0625, 0.0125, -0.0125, 1e-5]))
+coordinate = st.one_of(
+    st.floats(-3.0, 3.0),
+    st.sampled_from(EDGES),
+    st.builds(lambda e, d: e + d, st.sampled_from(EDGES), st.floats(-1e-9, 1e-9)),
+)
+points = st.lists(st.tuples(coordinate, coordinate), max_size=60).map(
+    lambda p: np.array(p, dtype=float).reshape(-1, 2))
+reading = st.one_of(st.none(), st.floats(0.03, 4.0), st.sampled_from([0.03, 0.3, 0.5, 1.0, 3.0]))
+ranges = st.lists(reading, min_size=6, max_size=6)
+mount_shift = st.tuples(st.floats(-0.1, 0.1), st.floats(-0.1, 0.1), st.floats(-0.3, 0.3))
+fired = st.one_of(st.none(), st.lists(mount_shift, min_size=6, max_size=6).map(
+    lambda shifts: [SonarMount(m.x + dx, m.y + dy, m.theta + dt, m.half_angle) for m, (dx, dy, dt) in zip(SONARS, shifts)]))
+explained = st.one_of(st.none(), st.lists(st.booleans(), min_size=6, max_size=6))
+limits = st.builds(GovernorSettings, max_wheel_speed_m_s=st.sampled_from([0.25, 0.4]),
+                   max_accel_m_s2=st.sampled_from([0.25, 0.1, 2.0]),
+                   stop_distance_m=st.sampled_from([0.25, 0.1]),
+                   lateral_margin_m=st.sampled_from([0.05, 0.0]), period_s=st.sampled_from([1.0, 0.5]))
+
+
+def _pair() -> tuple[Governor, ref.Governor]:
+    return Governor(GovernorSettings(), FOOTPRINT, TRACK, SONARS), ref.Governor(GovernorSettings(), FOOTPRINT, TRACK, SONARS)
+
+
+def _bits(a: np.ndarray) -> bytes:
+    return np.ascontiguousarray(a, dtype=float).tobytes()
+
+
+@settings(max_examples=400, deadline=None)
+@given(limits, speed, speed, speed, speed, ranges, points, explained, fired)
+def test_apply_equals_the_plain_governor(limits: GovernorSettings, l: float, r: float, pl: float, pr: float,
+                                         rng: list[float | None], pts: np.ndarray, known: list[bool] | None,
+                                         mounts: list[SonarMount] | None) -> None:
+    new = Governor(limits, FOOTPRINT, TRACK, SONARS)
+    old = ref.Governor(limits, FOOTPRINT, TRACK, SONARS)
+    for g in (new, old):
+        g.reset(pl, pr)
+    remembered = pts if len(pts) else None
+    a = new.apply(l, r, rng, remembered, known, mounts)
+    b = old.apply(l, r, rng, remembered, known, mounts)
+    assert a == b
+    assert _bits(np.array(new.previous)) == _bits(np.array(old.previous))
+    # and again from where that left the ramp (the kept paths and ramps must not leak)
+    assert new.apply(r, l, rng, remembered, known, mounts) == old.apply(r, l, rng, remembered, known, mounts)
+
+
+@settings(max_examples=300, deadline=None)
+@given(speed, speed, points, st.one_of(st.none(), st.floats(0.0, 1.5)))
+def test_swept_region_hits_equal_the_plain_ones(l: float, r: float, pts: np.ndarray, travel: float | None) -> None:
+    new = SweptRegion(FOOTPRINT, TRACK, 0.25, 0.05)
+    old = ref.SweptRegion(FOOTPRINT, TRACK, 0.25, 0.05)
+    assert np.array_equal(new.hits(l, r, pts, travel), old.hits(l, r, pts, travel))
+    assert _bits(np.array(new.fastest_point_m_s(l, r))) == _bits(np.array(old.fastest_point_m_s(l, r)))
+
+
+@settings(max_examples=300, deadline=None)
+@given(speed, speed, speed, speed, points)
+def test_ramp_and_its_contact_equal_the_plain_ones(pl: float, pr: float, l: float, r: float, pts: np.ndarray) -> None:
+    new, old = _pair()
+    for g in (new, old):
+        g.reset(pl, pr)
+        g.previous = (pl, pr)  # reset() keeps a signed zero as given: so does this
+    assert _bits(new.ramp_trajectory((l, r))) == _bits(old.ramp_trajectory((l, r)))
+    assert _bits(new.ramp_trajectory((l, r))) == _bits(old.ramp_trajectory((l, r)))  # kept, still the same
+    assert new.ramp_contact((l, r), pts) == old.ramp_contact((l, r), pts)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.tuples(st.sampled_from(range(6)), st.floats(0.0, 4.0)), max_size=6), fired)
+def test_echo_arcs_equal_one_arc_at_a_time(pairs: list[tuple[int, float]], mounts: list[SonarMount] | None) -> None:
+    sonars = mounts or SONARS
+    chosen = [sonars[i] for i, _ in pairs]
+    arcs = echo_arcs(chosen, [r for _, r in pairs])
+    plain = [ref.echo_arc(m, r) for m, (_, r) in zip(chosen, pairs)]
+    assert _bits(arcs) == _bits(np.concatenate(plain) if plain else np.zeros((0, 2)))
+    for m, (_, r) in zip(chosen, pairs):
+        assert _bits(echo_arc(m, r)) == _bits(ref.echo_arc(m, r))
+
+
+@settings(max_examples=200, deadline=None)
+@given(speed, speed, ranges, explained, fired, st.one_of(st.none(), st.floats(0.0, 1.5)))
+def test_obstacle_names_the_same_sensor(l: float, r: float, rng: list[float | None], known: list[bool] | None,
+                                        mounts: list[SonarMount] | None, travel: float | None) -> None:
+    new, old = _pair()
+    assert new.obstacle(l, r, rng, travel, known, mounts) == old.obstacle(l, r, rng, travel, known, mounts)
+
+
+def test_a_changed_margin_is_not_answered_from_the_kept_paths() -> None:
+    region = SweptRegion(FOOTPRINT, TRACK, 0.25, 0.05)
+    ahead = np.array([[FOOTPRINT.front_x + 0.1, FOOTPRINT.width / 2.0 + 0.12]])  # clear of 5 cm, inside 15 cm
+    assert not region.hits(0.15, 0.15, ahead).any()
+    region.margin_m = 0.15
+    assert region.hits(0.15, 0.15, ahead).any()
+    assert ref.SweptRegion(FOOTPRINT, TRACK, 0.25, 0.15).hits(0.15, 0.15, ahead).any()
+
+
+step = st.tuples(
+    st.floats(-0.3, 0.3), st.floats(-0.3, 0.3), st.floats(-0.6, 0.6),  # the pose's change this cycle
+    st.lists(st.one_of(reading, st.just(math.nan), st.floats(0.03, 1.6)), min_size=6, max_size=6),
+    explained, fired, st.sampled_from([1.0, 0.0, 0.4]),  # seconds since the last update
+)
+
+
+def _state(memory: object) -> list[bytes]:
+    return [np.ascontiguousarray(getattr(memory, name)).tobytes()
+            for name in ("_points", "_times", "_confirmed", "_origins", "_source")] + [
+        np.array([getattr(memory, "_clock_s")]).tobytes()]
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(step, min_size=1, max_size=25), st.floats(-2.0, 2.0), st.floats(-2.0, 2.0), st.floats(-3.2, 3.2))
+def test_echo_memory_remembers_and_forgets_as_the_plain_one(steps: list, x: float, y: float, th: float) -> None:
+    from wheelchaird.governor import EchoMemory
+
+    new, old = EchoMemory(SONARS), ref.EchoMemory(SONARS)
+    t = 0.0
+    for dx, dy, dth, rng, known, mounts, dt in steps:
+        x, y, th, t = x + dx, y + dy, th + dth, t + dt
+        pose = (x, y, th)
+        new.update(t, pose, rng, known, mounts)
+        old.update(t, pose, rng, known, mounts)
+        assert _state(new) == _state(old)
+        assert _bits(new.points_body(pose)) == _bits(old.points_body(pose))
+        for sectors in ([0, 1, 2], [4, 1, 5]):
+            assert new.sector_ranges(pose, sectors) == old.sector_ranges(pose, sectors)
+            assert new.sector_ranges(pose, sectors, body=new.points_body(pose)) == old.sector_ranges(pose, sectors)
