@@ -57,6 +57,7 @@ from wheelchaird.governor import (
 )
 from wheelchaird.link import BoardLink, LinkError, transact_all
 from wheelchaird.localisation import Estimator, make_estimator
+from wheelchaird.localisation.base import Calibration
 from wheelchaird.localisation.calibration import save_calibration
 from wheelchaird.localisation.odometry import Odometry
 from wheelchaird.mapfile import load_map
@@ -232,6 +233,7 @@ class Daemon:
         self.last_wheel = [0.0, 0.0]
         self.last_cmd = (0.0, 0.0)
         self.last_record: CycleRecord | None = None
+        self._calib_of: tuple[CycleRecord | None, Calibration | None] = (None, None)
         self.commands_sent = 0
         self._requests: queue.Queue[Request] = queue.Queue()
         self._wake = threading.Event()
@@ -744,13 +746,13 @@ class Daemon:
         # With the route on, a wall the map explains is the route's to steer round (it plans
         # through the door with clearance); the switch and the avoidance react to what the map
         # does not know. The governor checks both either way.
-        remembered = self.memory.sector_ranges(odom_now, self.avoid_sensors)
+        heard = self.memory.points_body(odom_now)
+        remembered = self.memory.sector_ranges(odom_now, self.avoid_sensors, body=heard)
         present = sensed.present
         mapped = explained if (explained is not None and self.router is not None) else [False] * len(present)
         avoid_ranges = [_nearer(None if mapped[i] else present[i], m)
                         for i, m in zip(self.avoid_sensors, remembered)]
-        return Perceived(walls, explained, explained_at, odom_now, self.memory.points_body(odom_now),  # type: ignore[arg-type]
-                         avoid_ranges)
+        return Perceived(walls, explained, explained_at, odom_now, heard, avoid_ranges)  # type: ignore[arg-type]
 
     def _stage_plan(self, loc: Localised, seen: Perceived) -> Planned:
         """The goal in polar form; with the route on, the route's carrot point instead."""
@@ -890,17 +892,19 @@ class Daemon:
 
     def _record(self, k: int, t: float, pose: Any, cov: Any, compute_ms: float) -> CycleRecord:
         goal = self.modes.goal
-        calib = self.localiser.calibration if self.pose_known else None
-        return CycleRecord(
+        calib = self.localiser.calibration
+        record = CycleRecord(
             k=k, t=t, mode=self.modes.mode, reason=self.modes.reason,
-            pose=None if pose is None else [float(v) for v in pose],
-            cov=None if cov is None else [[float(v) for v in row] for row in cov],
-            odom=None if self.odom_pose is None else [float(v) for v in self.odom_pose],
-            truth=None if self.truth is None else [float(v) for v in self.truth()],
+            pose=None if pose is None else _floats(pose),
+            cov=None if cov is None else [_floats(row) for row in cov],
+            odom=None if self.odom_pose is None else _floats(self.odom_pose),
+            truth=None if self.truth is None else _floats(self.truth()),
             ranges=list(self.last_ranges), wheel=list(self.last_wheel), cmd=None,
             goal=None if goal is None else [goal[0], goal[1]], compute_ms=compute_ms, latency_ms=None,
-            calib=None if calib is None else calib.as_dict(),
+            calib=None if calib is None or not self.pose_known else calib.as_dict(),
         )
+        self._calib_of = (record, calib)  # the same estimate for this record's status snapshot
+        return record
 
     def _publish(self, record: CycleRecord | None) -> None:
         snap: dict[str, Any] = {"ok": True, **self.modes.snapshot()}
@@ -916,10 +920,13 @@ class Daemon:
         snap["boards"] = boards
         snap["localisation"] = "suspect" if self._was_suspect else ("sure" if self._sure_now else "unsure")
         snap["method"] = self.localiser.method
-        calib = self.localiser.calibration
+        # the calibration the record was made with (a pure function of the estimate, which has not
+        # changed since), else the estimator's now
+        made, calib = self._calib_of
+        if made is not record or record is None:
+            calib = self.localiser.calibration
         if calib is not None:
-            snap["calibration"] = {**dataclasses.asdict(calib),
-                                   "state": getattr(self.localiser, "calibration_state", "estimated")}
+            snap["calibration"] = {**_fields(calib), "state": getattr(self.localiser, "calibration_state", "estimated")}
         if self.timer is not None:
             snap["overruns"] = self.timer.stats.overruns
         self._screen_fields(snap, record)
@@ -1021,6 +1028,24 @@ class Daemon:
         for client in (self.cb405, self.pic):
             if client is not None:
                 client.link.close()
+
+
+def _floats(values: Any) -> list[float]:
+    """`[float(v) for v in values]`; a float64 array's own `tolist` (the same floats) when it is one."""
+    if type(values) is np.ndarray and values.dtype == np.float64 and values.ndim == 1:
+        return values.tolist()  # type: ignore[no-any-return]
+    return [float(v) for v in values]
+
+
+_FIELD_NAMES: dict[type, tuple[str, ...]] = {}
+
+
+def _fields(obj: Any) -> dict[str, Any]:
+    """`dataclasses.asdict` of a flat dataclass (its fields are numbers: no copy to make)."""
+    names = _FIELD_NAMES.get(type(obj))
+    if names is None:
+        names = _FIELD_NAMES[type(obj)] = tuple(f.name for f in dataclasses.fields(obj))
+    return {name: getattr(obj, name) for name in names}
 
 
 def _nearer(a: float | None, b: float | None) -> float | None:

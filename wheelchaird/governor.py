@@ -97,10 +97,9 @@ _RAMP_DT_S = 0.05
 _RAMP_MAX_STEPS = 80
 # Fractions of the commanded speed tried, fastest first, before the governor gives up and stops.
 _SCALES = (1.0, 0.75, 0.5, 0.3, 0.15)
-# Motions (and ramps) kept for the next check of the same command, and the slack of the "near the
+# Motions kept for the next check of the same command, and the slack of the "near the
 # path" test (m): far above any rounding of body-frame coordinates, far below any clearance.
 _PATHS_KEPT = 64
-_RAMPS_KEPT = 64
 _REACH_SLACK_M = 1e-6
 
 
@@ -167,7 +166,7 @@ class SweptRegion:
             v = (left_m_s + right_m_s) / 2.0
             omega = (right_m_s - left_m_s) / self.track_m
             tau_max = (self.stop_distance_m if travel_m is None else travel_m) / fastest
-            taus = np.linspace(0.0, tau_max, _TRAVEL_SAMPLES + 1)
+            taus = _linspace_from_zero(tau_max)
             theta = omega * taus
             if abs(omega) < 1e-9:
                 xs = v * taus
@@ -221,22 +220,35 @@ class SweptRegion:
         return hit
 
 
-@dataclass(frozen=True)
 class _Path:
-    """Sampled poses of a motion (body frame now): positions and the cosine and sine of the heading."""
+    """Sampled poses of a motion (body frame now): positions, the cosine and sine of the heading,
+    and the box round the positions."""
 
-    xs: np.ndarray
-    ys: np.ndarray
-    c: np.ndarray
-    s: np.ndarray
+    def __init__(self, xs: np.ndarray, ys: np.ndarray, c: np.ndarray, s: np.ndarray) -> None:
+        self.xs, self.ys, self.c, self.s = xs, ys, c, s
+        self.box = (float(xs.min()), float(xs.max()), float(ys.min()), float(ys.max()))
 
     def near_path(self, points: np.ndarray, reach_m: float) -> np.ndarray:
         """Which points lie within the box of the sampled positions widened by `reach_m` (+ 1 um for
         the rounding): the others are farther than `reach_m` from every pose, so outside a footprint
         whose half-diagonal that is, at every pose (comparisons with NaN are false: not near)."""
         r = reach_m + _REACH_SLACK_M
+        x0, x1, y0, y1 = self.box
         x, y = points[:, 0], points[:, 1]
-        return (x >= self.xs.min() - r) & (x <= self.xs.max() + r) & (y >= self.ys.min() - r) & (y <= self.ys.max() + r)
+        return (x >= x0 - r) & (x <= x1 + r) & (y >= y0 - r) & (y <= y1 + r)
+
+
+_STEPS = np.arange(0, _TRAVEL_SAMPLES + 1, dtype=float)
+_STEPS.flags.writeable = False
+
+
+def _linspace_from_zero(stop: float) -> np.ndarray:
+    """`np.linspace(0.0, stop, _TRAVEL_SAMPLES + 1)`, its very floats, without its generic set-up."""
+    step = stop / _TRAVEL_SAMPLES
+    y = (_STEPS / _TRAVEL_SAMPLES) * stop if step == 0 else _STEPS * step  # numpy's denormal case
+    y += 0.0
+    y[-1] = stop
+    return y
 
 
 def echo_arc(mount: SonarMount, range_m: float, samples: int = _ARC_SAMPLES) -> np.ndarray:
@@ -284,8 +296,6 @@ class Governor:
         self.previous = (0.0, 0.0)
         # An echo farther than this from its sensor cannot reach the swept region.
         self._relevant_m = self.travel_m(settings.max_wheel_speed_m_s, settings.max_wheel_speed_m_s) + footprint.length + footprint.width
-        self._ramps: dict[tuple[object, ...], _Ramp] = {}
-        self._ramps_for: tuple[object, float] = (None, math.nan)
 
     def reset(self, left_m_s: float = 0.0, right_m_s: float = 0.0) -> None:
         """Forget the ramp (after a stop, a fault or manual driving: start from what the wheels do)."""
@@ -300,30 +310,20 @@ class Governor:
     def ramp_trajectory(self, command: tuple[float, float]) -> np.ndarray:
         """Poses (M x 3, body frame now) the chair really goes through: the wheels ramp at the
         acceleration limit from the previous command (where the board's ramp has taken them by
-        now) towards `command` for one period, then brake to a stop. (Read-only: it is kept
-        for the next cycle that asks the same.)"""
-        return self._ramp(command).poses
-
-    def _ramp(self, command: tuple[float, float]) -> _Ramp:
+        now) towards `command` for one period, then brake to a stop."""
         s = self.settings
-        track = self.region.track_m
-        if self._ramps_for[0] is not s or self._ramps_for[1] != track:
-            self._ramps = {}
-            self._ramps_for = (s, track)
-        (vl, vr), (cl, cr) = self.previous, command
-        # a signed zero is a key of its own: the poses are returned as computed from it
-        key = (vl, vr, cl, cr, _negative_zero(vl), _negative_zero(vr), _negative_zero(cl), _negative_zero(cr))
-        ramp = self._ramps.get(key)
-        if ramp is not None:
-            return ramp
         a_step = s.max_accel_m_s2 * _RAMP_DT_S
+        track = self.region.track_m
         period, dt = s.period_s, _RAMP_DT_S
+        cos, sin = math.cos, math.sin
+        cl, cr = command
+        vl, vr = self.previous
         x = y = th = 0.0
         xs, ys, ths = [0.0], [0.0], [0.0]
         t = 0.0
         for _ in range(_RAMP_MAX_STEPS):
             # the target: the command for one period, then rest; each wheel moves towards it by
-            # at most a_step (min(max(target, lo), hi), written out: the same floats, signed zeros too)
+            # at most a_step: min(max(target, lo), hi) written out (the same floats, signed zeros too)
             if t < period:
                 tl, tr = cl, cr
             else:
@@ -341,32 +341,39 @@ class Governor:
             v = (vl + nl + vr + nr) / 4.0
             w = ((vr + nr) - (vl + nl)) / (2.0 * track)
             mid = th + 0.5 * w * dt
-            x += v * dt * math.cos(mid)
-            y += v * dt * math.sin(mid)
+            x += v * dt * cos(mid)
+            y += v * dt * sin(mid)
             th += w * dt
             xs.append(x)
             ys.append(y)
             ths.append(th)
             vl, vr = nl, nr
             t += dt
-        poses = np.array([xs, ys, ths]).T
-        poses.flags.writeable = False
-        heading = poses[:, 2]
-        ramp = _Ramp(poses, _Path(poses[:, 0], poses[:, 1], np.cos(heading), np.sin(heading)))
-        if len(self._ramps) >= _RAMPS_KEPT:
-            self._ramps.clear()
-        self._ramps[key] = ramp
-        return ramp
+        return np.array([xs, ys, ths]).T
+
+    def _ramp_reach_m(self, command: tuple[float, float]) -> float:
+        """How far from where it is now the axle's middle can get along `ramp_trajectory` (with a
+        positive acceleration limit): no wheel is faster than the fastest of the ramp's start and
+        its command, for at most the ramp's 80 steps of 50 ms (the rounding of their sum: far
+        below 1e-9 of it). NaN when a speed is NaN: then no pose of the ramp is a number either."""
+        fastest = max(abs(self.previous[0]), abs(self.previous[1]), abs(command[0]), abs(command[1]))
+        return fastest * _RAMP_DT_S * _RAMP_MAX_STEPS * (1.0 + 1e-9)
 
     def ramp_contact(self, command: tuple[float, float], points: np.ndarray) -> bool:
         """Whether the footprint (widened by the margin) meets any point along `ramp_trajectory`."""
         if not len(points):
             return False
-        track = self._ramp(command).path
         fp = self.region.footprint
         widest = self.settings.lateral_margin_m
         # The margin all round here: the pose the walls are placed by is an estimate.
         reach = math.hypot(max(abs(fp.front_x + widest), abs(fp.back_x - widest)), fp.width / 2.0 + widest)
+        # only points the footprint can reach at all are worth the ramp (NaN is not near)
+        if self.settings.max_accel_m_s2 > 0.0:
+            bound = self._ramp_reach_m(command) + reach + _REACH_SLACK_M
+            if not ((np.abs(points[:, 0]) <= bound) & (np.abs(points[:, 1]) <= bound)).any():
+                return False
+        poses = self.ramp_trajectory(command)
+        track = _Path(poses[:, 0], poses[:, 1], np.cos(poses[:, 2]), np.sin(poses[:, 2]))
         near = track.near_path(points, reach)
         if not near.any():
             return False
@@ -480,18 +487,6 @@ class Governor:
                 return self._zero(f"obstacle within the stopping travel ({which})")
         self.previous = (left_m_s, right_m_s)
         return GovernorResult(left_m_s, right_m_s, reason)
-
-
-def _negative_zero(x: float) -> bool:
-    return x == 0.0 and math.copysign(1.0, x) < 0.0
-
-
-@dataclass(frozen=True)
-class _Ramp:
-    """A ramp's poses (M x 3, read-only) and the same as a path for the contact check."""
-
-    poses: np.ndarray
-    path: _Path
 
 
 # A cycle in which the chair moved less than this did not age the remembered echoes.

@@ -37,10 +37,13 @@ def sample_walls(segments: np.ndarray, step_m: float) -> np.ndarray:
 
 def to_body(pose: Sequence[float], world: np.ndarray) -> np.ndarray:
     """World points in the body frame of `pose` (x forward, y left)."""
-    x, y, th = (float(v) for v in pose)
+    x, y, th = float(pose[0]), float(pose[1]), float(pose[2])
     c, s = math.cos(th), math.sin(th)
     dx, dy = world[:, 0] - x, world[:, 1] - y
-    return np.stack([c * dx + s * dy, -s * dx + c * dy], axis=-1)
+    out = np.empty((len(world), 2))
+    out[:, 0] = c * dx + s * dy
+    out[:, 1] = -s * dx + c * dy
+    return out
 
 
 class MapWalls:
@@ -55,22 +58,21 @@ class MapWalls:
     def __init__(self, segments: np.ndarray, step_m: float = 0.02) -> None:
         self.points = sample_walls(segments, step_m)
         chunks = len(self.points) // CHUNK + (1 if len(self.points) % CHUNK else 0)
-        padded = np.full((chunks * CHUNK, 2), np.nan)
+        padded = np.full((chunks * CHUNK, 2), np.nan)  # NaN: never within any radius
         padded[: len(self.points)] = self.points
-        runs = padded.reshape(chunks, CHUNK, 2)
-        lo, hi = np.nanmin(runs, axis=1), np.nanmax(runs, axis=1)
+        self._runs = padded.reshape(chunks, CHUNK, 2)
+        lo, hi = np.nanmin(self._runs, axis=1), np.nanmax(self._runs, axis=1)
         self._centres = (lo + hi) / 2.0
-        self._radii = np.nanmax(np.hypot(runs[:, :, 0] - self._centres[:, None, 0],
-                                         runs[:, :, 1] - self._centres[:, None, 1]), axis=1)
+        self._radii = np.nanmax(np.hypot(self._runs[:, :, 0] - self._centres[:, None, 0],
+                                         self._runs[:, :, 1] - self._centres[:, None, 1]), axis=1)
 
     def near(self, pose: Sequence[float], radius_m: float = 2.0) -> np.ndarray:
         """The wall points within `radius_m` of the pose, in its body frame."""
-        pts = self.points
-        if not len(pts):
+        if not len(self.points):
             return np.zeros((0, 2))
         # a point within radius_m lies in a run whose circle comes within radius_m (+ 1 um for the rounding)
         runs = np.hypot(self._centres[:, 0] - pose[0], self._centres[:, 1] - pose[1]) < radius_m + self._radii + 1e-6
-        pts = pts[np.repeat(runs, CHUNK)[: len(pts)]]
+        pts = self._runs[np.flatnonzero(runs)].reshape(-1, 2)
         near = np.hypot(pts[:, 0] - pose[0], pts[:, 1] - pose[1]) < radius_m
         return to_body(pose, pts[near])
 

@@ -87,7 +87,48 @@ def to_json_value(value: Any) -> Any:
     raise TypeError(f"telemetry: cannot write a {type(value).__name__} as JSON: {value!r}")
 
 
+def _default(value: Any) -> Any:
+    return to_json_value(value)
+
+
+_SCALARS = frozenset({str, int, float, bool, type(None)})
+
+
+def _plain_keys(value: Any) -> bool:
+    """Whether every mapping in `value` is a plain dict with str keys (and every sequence a plain
+    list or tuple): then `json.dumps` writes it as `to_json_value` would have it written."""
+    kind = type(value)
+    if kind is dict:
+        for key in value:
+            if type(key) is not str:
+                return False
+        items = value.values()
+    elif kind is list or kind is tuple:
+        items = value
+    else:
+        return not isinstance(value, (Mapping, list, tuple))
+    for item in items:
+        kind = type(item)
+        if kind in _SCALARS:
+            continue
+        if kind is dict or kind is list or kind is tuple:
+            if not _plain_keys(item):
+                return False
+        elif isinstance(item, (Mapping, list, tuple)):
+            return False  # a subclass: json.dumps would not ask `to_json_value` about it
+    return True
+
+
 def _dumps(obj: Mapping[str, Any]) -> str:
+    """One JSON line. The common record (plain dicts with str keys, lists, finite floats, numpy
+    values) goes straight to `json.dumps`, numpy values through `to_json_value` one by one; a
+    record with a NaN or an infinity (json refuses it) or anything unusual is converted as a
+    whole first. The text is the same either way (tests/wheelchaird/test_telemetry_equivalence.py)."""
+    if _plain_keys(obj):
+        try:
+            return json.dumps(obj, allow_nan=False, separators=(",", ":"), default=_default)
+        except ValueError:  # a non-finite float: written as null below
+            pass
     return json.dumps(to_json_value(obj), allow_nan=False, separators=(",", ":"))
 
 

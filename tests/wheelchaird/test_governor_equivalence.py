@@ -49,7 +49,7 @@ fired = st.one_of(st.none(), st.lists(mount_shift, min_size=6, max_size=6).map(
     lambda shifts: [SonarMount(m.x + dx, m.y + dy, m.theta + dt, m.half_angle) for m, (dx, dy, dt) in zip(SONARS, shifts)]))
 explained = st.one_of(st.none(), st.lists(st.booleans(), min_size=6, max_size=6))
 limits = st.builds(GovernorSettings, max_wheel_speed_m_s=st.sampled_from([0.25, 0.4]),
-                   max_accel_m_s2=st.sampled_from([0.25, 0.1, 2.0]),
+                   max_accel_m_s2=st.sampled_from([0.25, 0.1, 2.0, 0.03]),
                    stop_distance_m=st.sampled_from([0.25, 0.1]),
                    lateral_margin_m=st.sampled_from([0.05, 0.0]), period_s=st.sampled_from([1.0, 0.5]))
 
