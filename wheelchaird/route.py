@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import math
 from collections import OrderedDict
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -111,7 +112,7 @@ class Route:
     points: np.ndarray
     gates: list[Gate] = field(default_factory=list)
     misfit_m: float | None = None  # where the rectangle first does not fit (None: everywhere)
-    basis: RouteBasis | None = None  # what it was planned on (`RoutePlanner.judge`)
+    basis_of: Callable[[], RouteBasis] | None = field(default=None, repr=False)  # builds `basis`
     lengths: np.ndarray = field(init=False)
     gate_s: list[float] = field(init=False)
 
@@ -123,6 +124,15 @@ class Route:
     @property
     def fits(self) -> bool:
         return self.misfit_m is None
+
+    @property
+    def basis(self) -> RouteBasis | None:
+        """What the route was planned on (`RoutePlanner.judge`), built at the first asking: most
+        routes are re-planned without it."""
+        if self.basis_of is not None:
+            self._basis = self.basis_of()
+            self.basis_of = None
+        return getattr(self, "_basis", None)
 
     @property
     def length_m(self) -> float:
@@ -174,8 +184,8 @@ class RoutePlanner:
         self.origin, self.nx, self.ny = self.grid.origin, self.grid.nx, self.grid.ny
         self.map_clearance = self.grid.clearance
         self.fields = CostFields(self.nx, self.ny)
-        self._iy, self._ix = np.divmod(np.arange(self.nx * self.ny), self.nx)
         self._static_factor: np.ndarray | None = None
+        self.fields.graph(self._map_factor())  # the map's weighted graph, once: a goal's field is one search
         self._ways: OrderedDict[tuple[int, bytes, int], list[int] | None] = OrderedDict()
         self.footprint = footprint
         self.fit = FootprintCheck(footprint, self.grid, seg)
@@ -195,7 +205,7 @@ class RoutePlanner:
         if pts is None:
             return None
         q = self.settings.cell_m / 2.0
-        return np.unique(np.rint(pts / q), axis=0) * q
+        return self._decode(np.unique(_code(np.rint(pts / q))))
 
     def clearance(self, obstacles: np.ndarray | None = None) -> np.ndarray:
         """The clearance grid (capped) with the given obstacle points (world frame) added."""
@@ -213,18 +223,25 @@ class RoutePlanner:
     def _factor_near(self, clear: np.ndarray, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(`_factor(clear)` for a grid that differs from the map's only within reach of `obs`, the
         flat cells where it differs from the map's factor)."""
-        if self._static_factor is None:
-            self._static_factor = self._factor(self.map_clearance)
-        factor = self._static_factor.copy()
+        factor = self._map_factor().copy()
         reach = self.grid.cap_m + self.settings.obstacle_radius_m
         x0, x1, y0, y1 = self.grid.window(obs.min(axis=0) - reach, obs.max(axis=0) + reach)
         near = self._factor(clear[y0:y1, x0:x1])
         factor[y0:y1, x0:x1] = near
-        wy, wx = np.nonzero(near != self._static_factor[y0:y1, x0:x1])
+        wy, wx = np.nonzero(near != self._map_factor()[y0:y1, x0:x1])
         return factor, (wy + y0) * self.nx + (wx + x0)
+
+    def _map_factor(self) -> np.ndarray:
+        """`_factor` of the map's own clearance, computed once (read-only)."""
+        if self._static_factor is None:
+            self._static_factor = self._factor(self.map_clearance)
+            self._static_factor.setflags(write=False)
+        return self._static_factor
 
     def _field(self, goal_i: int, obs: np.ndarray | None, clear: np.ndarray) -> CostField:
         key = b"" if obs is None else obs.tobytes()
+        if obs is None and clear is self.map_clearance:
+            return self.fields.field((key,), goal_i, self._map_factor)
         return self.fields.field((key,), goal_i, lambda: self._factor(clear))
 
     def _cells(self, start_xy: np.ndarray, goal_xy: np.ndarray, obstacles: np.ndarray | None
@@ -297,7 +314,9 @@ class RoutePlanner:
         pts[0], pts[-1] = start_xy, goal_xy
         plain = self._pull_string(pts, ij, clear)
         route, fallback = self._shaped(plain, clear, obs, entered)
-        route.basis = self._basis(route, cells, pts, clear, obs, fallback)
+        static = self.fields.cached((b"",), int(cells[-1]))  # the map's field to this goal, as used now
+        assert static is not None
+        route.basis_of = lambda: self._basis(route, cells, pts, clear, obs, fallback, static)
         return route
 
     def _shaped(self, plain: np.ndarray, clear: np.ndarray, obs: np.ndarray | None,
@@ -322,16 +341,16 @@ class RoutePlanner:
         """Snapped echo points (`_obstacles`) as sorted integer codes, one per point."""
         if obs is None:
             return np.zeros(0, dtype=np.int64)
-        q = np.rint(obs / (self.settings.cell_m / 2.0)).astype(np.int64)
-        return np.unique(q[:, 0] * (1 << 32) + q[:, 1])
+        return np.unique(_code(np.rint(obs / (self.settings.cell_m / 2.0))))
 
     def _decode(self, codes: np.ndarray) -> np.ndarray:
+        """The points (world, m) of integer codes (`_code` of half-cell multiples)."""
         q = self.settings.cell_m / 2.0
         hi = np.floor_divide(codes + (1 << 31), 1 << 32)
         return np.column_stack([hi, codes - hi * (1 << 32)]).astype(float) * q
 
     def _basis(self, route: Route, cells: list[int], pts: np.ndarray, clear: np.ndarray,
-               obs: np.ndarray | None, fallback: bool) -> RouteBasis:
+               obs: np.ndarray | None, fallback: bool, static: CostField) -> RouteBasis:
         flat = np.asarray(cells, dtype=np.int64)
         iy, ix = np.divmod(flat, self.nx)
         steps = np.hypot(np.diff(ix), np.diff(iy))
@@ -342,8 +361,6 @@ class RoutePlanner:
             n = max(int(math.ceil(float(np.hypot(*(b - a))) / (self.settings.cell_m / 2.0))), 1)
             along.append(a + (b - a) * (np.arange(1, n + 1) / n)[:, None])
         near = cKDTree(np.concatenate(along + [pts]))
-        static = self.fields.cached((b"",), int(flat[-1]))
-        assert static is not None
         return RouteBasis(self._codes(obs), flat, cost, (int(ix[0]), int(iy[0])), static, near, fallback)
 
     def judge(self, route: Route, obstacles: np.ndarray | None) -> str:
@@ -599,6 +616,13 @@ class RouteFollower:
             if -(s.approach_m + s.gate_radius_m) <= a <= 0.6 * s.exit_m and lateral <= s.approach_m / 2.0:
                 return mid + travel * (a + s.door_lookahead_m)
         return None
+
+
+def _code(steps: np.ndarray) -> np.ndarray:
+    """Integer codes of rows (x, y) of whole numbers below 2**31 in size, ordered as the rows are
+    lexicographically (x, then y): one number a point, so a set of points sorts and compares fast."""
+    q = steps.astype(np.int64)
+    return q[:, 0] * (1 << 32) + q[:, 1]
 
 
 def _bearing(point: np.ndarray, x: float, y: float, theta: float) -> float:

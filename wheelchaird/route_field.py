@@ -88,6 +88,7 @@ class CostFields:
         self._cache: OrderedDict[tuple[int, tuple], Field] = OrderedDict()
         self.searches = 0  # how many Dijkstra runs (for tests and benchmarks)
         self._windows: dict[tuple[int, int], tuple[np.ndarray, ...]] = {}
+        self._graph: tuple[np.ndarray, csr_matrix] | None = None  # (factor array, its graph)
 
     def field(self, key: tuple, goal: int, factor_of: Callable[[], np.ndarray]) -> Field:
         """The cost-to-go field to flat cell `goal`; `key` names the cost grid `factor_of()` would
@@ -112,12 +113,21 @@ class CostFields:
 
     def search(self, factor: np.ndarray, goal: int) -> Field:
         """One Dijkstra from the goal over the cost factors (ny, nx): every cell's cost to go."""
-        flat = np.ascontiguousarray(factor, dtype=float).ravel()
         self.searches += 1
+        cost, pred = dijkstra(self.graph(factor), directed=True, indices=int(goal), return_predecessors=True)
+        return Field(int(goal), cost, pred)
+
+    def graph(self, factor: np.ndarray) -> csr_matrix:
+        """The reversed graph weighted by the cost factors (ny, nx); that of a read-only factor array
+        (the map's, searched once per goal) is kept while that array is the one given."""
+        if self._graph is not None and self._graph[0] is factor:
+            return self._graph[1]
+        flat = np.ascontiguousarray(factor, dtype=float).ravel()
         weights = self._steps * flat[self._rows]
         graph = csr_matrix((weights, self._indices, self._indptr), shape=(len(flat), len(flat)))
-        cost, pred = dijkstra(graph, directed=True, indices=int(goal), return_predecessors=True)
-        return Field(int(goal), cost, pred)
+        if not factor.flags.writeable:
+            self._graph = (factor, graph)
+        return graph
 
     def toward(self, static: Field, factor: np.ndarray, changed: np.ndarray, start: int, margin: int = 10
                ) -> list[int] | None:
