@@ -108,6 +108,9 @@ class Cb405Firmware(RegisterBoard):
         self._fault = False
         self._joy = (0, 0)
         self._sampled: tuple[object, ...] | None = None  # the plant inputs _sample last applied
+        # next_event_time() while the wheels are at their targets: it changes only when the state does
+        # (a write, a reset, new plant inputs, the watchdog tripping), each of which forgets it.
+        self._next_s: float | None = None
         self._sample()
 
     @property
@@ -175,10 +178,13 @@ class Cb405Firmware(RegisterBoard):
             self._t = t_next
             if deadline is not None and t_next >= deadline:
                 self._tripped = True
+                self._next_s = None
 
     def next_event_time(self) -> float:
         """The next instant the board changes by itself (watchdog deadline, a wheel reaching its target);
         math.inf when it is at rest."""
+        if self._next_s is not None:
+            return self._next_s
         now = self._t
         best = math.inf
         deadline = self._watchdog_deadline()
@@ -193,6 +199,9 @@ class Cb405Firmware(RegisterBoard):
                     end = now + abs(target[i] - out[i]) / accel
                     if now < end < best:
                         best = end
+        else:
+            # At the targets only the watchdog's deadline is ahead (time reaching it trips it: forgotten).
+            self._next_s = best
         return best
 
     def _watchdog_deadline(self) -> float | None:
@@ -212,6 +221,7 @@ class Cb405Firmware(RegisterBoard):
         if inputs == self._sampled:
             return
         self._sampled = inputs
+        self._next_s = None
         self._estop = bool(inputs[0])
         self._fault = bool(inputs[1])
         x, y = inputs[2]
@@ -297,6 +307,7 @@ class Cb405Firmware(RegisterBoard):
         """Apply a validated write: MODE rules first (refusing writes nothing), then the values, the mode,
         and, when CMD_SEQ is among them, the command (both setpoints together)."""
         self._sampled = None  # JOY_DEADBAND or MODE may change what the plant's inputs force
+        self._next_s = None
         if "MODE" in values:
             self._check_mode_write(Mode(values["MODE"]))
         for name, value in values.items():

@@ -409,7 +409,7 @@ class Emulator:
         """The master writes to `board`'s port now; SerialException while unplugged."""
         line = self.line(board)
         t = self.sync()
-        if line.unplugged(t):
+        if line.faults and line.unplugged(t):
             raise serial.SerialException(f"sim://{board}: unplugged")
         return line.master_write(bytes(data), t)
 
@@ -424,7 +424,7 @@ class Emulator:
         deadline = math.inf if timeout_s is None else now + max(0.0, timeout_s)
         stalls = 0  # rounds in a row that did not move time
         while line.in_waiting < size:
-            if line.unplugged(now):
+            if line.faults and line.unplugged(now):
                 raise serial.SerialException(f"sim://{board}: unplugged")
             target = line.arrival_time_of(size - line.in_waiting)
             if math.isinf(target):
@@ -445,14 +445,14 @@ class Emulator:
                 stalls = 0
             self.advance_to(target)
             now = self.clock.now()
-        if line.unplugged(now):
+        if line.faults and line.unplugged(now):
             raise serial.SerialException(f"sim://{board}: unplugged")
         return line.master_read(size)
 
     def port_in_waiting(self, board: str) -> int:
         line = self.line(board)
         t = self.sync()
-        if line.unplugged(t):
+        if line.faults and line.unplugged(t):
             raise serial.SerialException(f"sim://{board}: unplugged")
         return line.in_waiting
 

@@ -57,6 +57,9 @@ class Surfaces:
     reflector_names: tuple[str, ...]
     p1: np.ndarray  # (2, R): rows x1, y1 (the same numbers as x1, y1)
     p2: np.ndarray  # (2, R): rows x2, y2
+    # For the footprint query, the segments alone (the first N reflectors):
+    ends: np.ndarray  # (2, 2, N): [[x1, x2], [y1, y2]]
+    inv_length2: np.ndarray  # (N,) 1 / |p2 - p1|^2
 
     @property
     def count(self) -> int:
@@ -113,6 +116,8 @@ def build_surfaces(
         names + tuple(point_names),
         np.stack([np.concatenate([seg[:, 0], edges[:, 0]]), np.concatenate([seg[:, 1], edges[:, 1]])]),
         np.stack([np.concatenate([seg[:, 2], edges[:, 0]]), np.concatenate([seg[:, 3], edges[:, 1]])]),
+        np.array([[seg[:, 0], seg[:, 2]], [seg[:, 1], seg[:, 3]]]).reshape(2, 2, -1),
+        -(-1.0 / (length * length)),
     )
 
 
@@ -403,23 +408,31 @@ def _box_distance(bx: np.ndarray, by: np.ndarray, fp: Footprint) -> np.ndarray:
     return np.hypot(ox, oy)
 
 
-def _segments_hit_box(x1: np.ndarray, y1: np.ndarray, x2: np.ndarray, y2: np.ndarray, fp: Footprint) -> np.ndarray:
-    """Which body-frame segments intersect the rectangle (Liang-Barsky clipping, all at once)."""
-    dx, dy = x2 - x1, y2 - y1
-    lo = np.zeros_like(x1)
-    hi = np.ones_like(x1)
-    ok = np.ones(x1.shape, dtype=bool)
-    for p, q in (
-        (-dx, x1 + fp.back),
-        (dx, fp.front - x1),
-        (-dy, y1 + fp.half_width),
-        (dy, fp.half_width - y1),
-    ):
-        parallel = p == 0
-        ok &= ~(parallel & (q < 0))
-        r = q / (p + parallel)
-        lo = np.where(~parallel & (p < 0), np.maximum(lo, r), lo)
-        hi = np.where(~parallel & (p > 0), np.minimum(hi, r), hi)
+_CORNERS: dict[Footprint, tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _corners(fp: Footprint) -> tuple[np.ndarray, np.ndarray]:
+    """The rectangle's four corners as (4, 1) columns of x and y (made once per footprint)."""
+    corners = _CORNERS.get(fp)
+    if corners is None:
+        corners = _CORNERS[fp] = (
+            np.array([fp.front, fp.front, -fp.back, -fp.back])[:, None],
+            np.array([fp.half_width, -fp.half_width, fp.half_width, -fp.half_width])[:, None],
+        )
+    return corners
+
+
+def _segments_hit_box(start: np.ndarray, delta: np.ndarray, fp: Footprint) -> np.ndarray:
+    """Which body-frame segments (start (2, N) rows x, y; delta = end - start) intersect the rectangle:
+    Liang-Barsky clipping against the four slabs at once (the entering and leaving bounds are a max and
+    a min, so the slabs' order does not matter)."""
+    p = np.concatenate([-delta, delta])  # -dx, -dy, dx, dy
+    q = np.concatenate([start + np.array([[fp.back], [fp.half_width]]), np.array([[fp.front], [fp.half_width]]) - start])
+    parallel = p == 0
+    ok = ~(parallel & (q < 0)).any(axis=0)
+    r = q / (p + parallel)
+    lo = np.maximum(np.where(~parallel & (p < 0), r, -np.inf).max(axis=0), 0.0)
+    hi = np.minimum(np.where(~parallel & (p > 0), r, np.inf).min(axis=0), 1.0)
     return ok & (lo <= hi)
 
 
@@ -435,14 +448,15 @@ def footprint_clearance(surfaces: Surfaces, fp: Footprint, pose: tuple[float, fl
     name = ""
     n = len(surfaces.segments)
     if n:
-        x1, y1 = _to_body(surfaces.x1[:n], surfaces.y1[:n], pose)
-        x2, y2 = _to_body(surfaces.x2[:n], surfaces.y2[:n], pose)
-        ends = np.minimum(_box_distance(x1, y1, fp), _box_distance(x2, y2, fp))
+        # Both ends of every segment at once: rows x (x1, x2) and y (y1, y2), each (2, N).
+        bx, by = _to_body(surfaces.ends[0], surfaces.ends[1], pose)
+        ends = _box_distance(bx, by, fp)
+        ends = np.minimum(ends[0], ends[1])
+        x1, y1 = bx[0], by[0]
         # The box's corners against each segment (the length is the world frame's).
-        cx = np.array([fp.front, fp.front, -fp.back, -fp.back])[:, None]
-        cy = np.array([fp.half_width, -fp.half_width, fp.half_width, -fp.half_width])[:, None]
-        dx, dy = x2 - x1, y2 - y1
-        t = ((cx - x1) * dx + (cy - y1) * dy) * -surfaces.neg_inv_length2[:n]
+        cx, cy = _corners(fp)
+        dx, dy = bx[1] - x1, by[1] - y1
+        t = ((cx - x1) * dx + (cy - y1) * dy) * surfaces.inv_length2
         t = np.minimum(np.maximum(t, 0.0), 1.0)
         corners = np.hypot(x1 + t * dx - cx, y1 + t * dy - cy).min(axis=0)
         d = np.minimum(ends, corners)
@@ -451,7 +465,7 @@ def footprint_clearance(surfaces: Surfaces, fp: Footprint, pose: tuple[float, fl
         # Every point of the box is within half a diagonal of a corner, so a
         # segment crossing it passes that close to one: only then clip.
         if best <= fp.half_diagonal:
-            hit = _segments_hit_box(x1, y1, x2, y2, fp)
+            hit = _segments_hit_box(np.array([x1, y1]), np.array([dx, dy]), fp)
             if hit.any():
                 return 0.0, surfaces.segment_names[int(np.argmax(hit))]
     circ = surfaces.circles

@@ -45,6 +45,8 @@ class Serial(SerialBase):
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         self._emulator: Any = None
         self._board = ""
+        self._line: Any = None  # the emulator's line of this board (the same object while the emulator lives)
+        self._matched: Any = None  # (port settings, the line's LineSettings) last found to agree
         self._dead: str | None = None
         self._checked_s = 0.0
         super().__init__(*args, **kwargs)
@@ -64,6 +66,7 @@ class Serial(SerialBase):
         if emulator.line(board).unplugged(t):
             raise SerialException(f"could not open port {self.portstr}: unplugged")
         self._emulator, self._board, self._dead, self._checked_s = emulator, board, None, t
+        self._line = emulator.line(board)
         self.is_open = True
         self._reconfigure_port()
         emulator.line(board).reset_input()
@@ -71,6 +74,8 @@ class Serial(SerialBase):
     def close(self) -> None:
         self.is_open = False
         self._emulator = None
+        self._line = None
+        self._matched = None
         self._dead = None
 
     def _reconfigure_port(self) -> None:
@@ -78,11 +83,14 @@ class Serial(SerialBase):
             return
         try:
             line = self._emulator.line(self._board)
+            asked = (self._baudrate, self._parity, self._bytesize, self._stopbits)
+            if self._matched == (asked, line.settings):
+                return  # a timeout change (every read of the link sets one): the same settings, the same line
             wanted = (int(self._baudrate), str(self._parity), int(self._bytesize), float(self._stopbits))
             now = line.settings
-            if (now.baudrate, now.parity, now.bytesize, float(now.stopbits)) == wanted:
-                return  # a timeout change (every read of the link sets one) leaves the wire as it is
-            line.configure(baudrate=wanted[0], parity=wanted[1], bytesize=wanted[2], stopbits=wanted[3])
+            if (now.baudrate, now.parity, now.bytesize, float(now.stopbits)) != wanted:
+                line.configure(baudrate=wanted[0], parity=wanted[1], bytesize=wanted[2], stopbits=wanted[3])
+            self._matched = (asked, line.settings)
         except ValueError as exc:
             raise SerialException(f"{self.portstr}: {exc}") from exc
 
@@ -106,7 +114,8 @@ class Serial(SerialBase):
         emulator = self._alive()
         try:
             t = emulator.sync()
-            if emulator.line(self._board).unplugged_between(self._checked_s, t):
+            line = self._line
+            if line.faults and line.unplugged_between(self._checked_s, t):
                 raise SerialException("unplugged")
             result = fn(emulator, *args)
             self._checked_s = t

@@ -290,3 +290,52 @@ def test_a_batch_of_cones_hears_each_its_own_wall() -> None:
     assert north is not None and north.name == "north" and north.range_m == pytest.approx(1.5)
     assert none is None
     assert cone_echoes(surfaces, [], SPEC) == []
+
+
+def _clearance_one_end_and_slab_at_a_time(segments: list, fp: Footprint, pose: tuple) -> tuple[float, str]:
+    """The footprint query as it was written before the stacked one: each end, each slab in turn."""
+    seg = np.array([[a[0], a[1], b[0], b[1]] for a, b, _ in segments]).reshape(-1, 4)
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+
+    def body(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        dx, dy = x - pose[0], y - pose[1]
+        return dx * c + dy * s, -dx * s + dy * c
+
+    def box(bx: np.ndarray, by: np.ndarray) -> np.ndarray:
+        return np.hypot(np.maximum(np.maximum(-fp.back - bx, bx - fp.front), 0.0), np.maximum(np.abs(by) - fp.half_width, 0.0))
+
+    x1, y1 = body(seg[:, 0], seg[:, 1])
+    x2, y2 = body(seg[:, 2], seg[:, 3])
+    length = np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1])
+    cx = np.array([fp.front, fp.front, -fp.back, -fp.back])[:, None]
+    cy = np.array([fp.half_width, -fp.half_width, fp.half_width, -fp.half_width])[:, None]
+    dx, dy = x2 - x1, y2 - y1
+    t = np.minimum(np.maximum(((cx - x1) * dx + (cy - y1) * dy) * -(-1.0 / (length * length)), 0.0), 1.0)
+    d = np.minimum(np.minimum(box(x1, y1), box(x2, y2)), np.hypot(x1 + t * dx - cx, y1 + t * dy - cy).min(axis=0))
+    i = int(d.argmin())
+    if d[i] <= fp.half_diagonal:
+        lo, hi, ok = np.zeros_like(x1), np.ones_like(x1), np.ones(x1.shape, dtype=bool)
+        for p, q in ((-dx, x1 + fp.back), (dx, fp.front - x1), (-dy, y1 + fp.half_width), (dy, fp.half_width - y1)):
+            parallel = p == 0
+            ok &= ~(parallel & (q < 0))
+            r = q / (p + parallel)
+            lo = np.where(~parallel & (p < 0), np.maximum(lo, r), lo)
+            hi = np.where(~parallel & (p > 0), np.minimum(hi, r), hi)
+        hit = ok & (lo <= hi)
+        if hit.any():
+            return 0.0, segments[int(np.argmax(hit))][2]
+    return max(float(d[i]), 0.0), segments[i][2]
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    segs=st.lists(st.tuples(coord, coord, coord, coord), min_size=1, max_size=8),
+    pose=st.tuples(st.floats(-2.0, 2.0), st.floats(-2.0, 2.0), st.floats(-math.pi, math.pi)),
+)
+def test_the_footprint_query_on_both_ends_and_all_slabs_at_once_is_bit_for_bit_the_one_at_a_time(
+    segs: list, pose: tuple
+) -> None:
+    segments = [((a, b), (c, d), f"s{i}") for i, (a, b, c, d) in enumerate(segs) if math.hypot(a - c, b - d) > 0.05]
+    if not segments:
+        return
+    assert footprint_clearance(build_surfaces(segments), FP, pose) == _clearance_one_end_and_slab_at_a_time(segments, FP, pose)
