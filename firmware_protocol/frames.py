@@ -211,25 +211,26 @@ def _function_code(function: int) -> int:
         return function
 
 
-def _checked(raw: Buffer) -> bytes:
+def _checked(raw: Buffer, crc_checked: bool = False) -> bytes:
     frame = bytes(raw)
     if len(frame) < 4:
         raise FrameError(f"a frame has at least 4 bytes, got {len(frame)}")
     if len(frame) > MAX_FRAME:
         raise FrameError(f"a frame has at most {MAX_FRAME} bytes, got {len(frame)}")
-    if crc16(frame) != 0:
+    if not crc_checked and crc16(frame) != 0:
         raise CrcError(f"bad CRC in frame {frame.hex(' ')}")
     return frame
 
 
-def decode_request(raw: Buffer) -> Request:
+def decode_request(raw: Buffer, *, crc_checked: bool = False) -> Request:
     """Decode one whole request frame as a slave hears it.
 
     Raises CrcError (the slave stays silent), FrameError (not a frame), or ModbusException with the
     code the slave must answer (0x03 for a count out of range or a byte count that does not match).
     A CRC-valid frame with a function the boards do not implement decodes to UnknownRequest.
+    `crc_checked`: the caller has already checked the CRC (a decoder's `next_frame_bytes()`, `crc_ok`).
     """
-    frame = _checked(raw)
+    frame = _checked(raw, crc_checked)
     address, function = frame[0], frame[1]
     data = frame[2:-2]
 
@@ -260,14 +261,15 @@ def decode_request(raw: Buffer) -> Request:
     return UnknownRequest(address, function, data)
 
 
-def decode_response(raw: Buffer, expect: Request | None = None) -> Response:
+def decode_response(raw: Buffer, expect: Request | None = None, *, crc_checked: bool = False) -> Response:
     """Decode one whole response frame as the master hears it.
 
     With `expect` (the request it answers), a response from another address, to another function, of
     another length or echoing other registers raises FrameError. An exception response decodes to
-    ExceptionResponse (the caller decides whether to raise ModbusException).
+    ExceptionResponse (the caller decides whether to raise ModbusException). `crc_checked`: as for
+    decode_request.
     """
-    frame = _checked(raw)
+    frame = _checked(raw, crc_checked)
     address, function = frame[0], frame[1]
     data = frame[2:-2]
     response: Response
@@ -512,7 +514,7 @@ class RequestDecoder(_StreamDecoder):
         """The next decoded request, or None. Raises ModbusException (frame consumed) for a request the
         slave must refuse: check its `.address` before answering."""
         raw = self.next_frame_bytes()
-        return None if raw is None else decode_request(raw)
+        return None if raw is None else decode_request(raw, crc_checked=True)
 
 
 class ResponseDecoder(_StreamDecoder):
@@ -524,4 +526,4 @@ class ResponseDecoder(_StreamDecoder):
         """The next decoded response, or None. With `expect`, a response that does not answer it
         raises FrameError (frame consumed)."""
         raw = self.next_frame_bytes()
-        return None if raw is None else decode_response(raw, expect)
+        return None if raw is None else decode_response(raw, expect, crc_checked=True)

@@ -264,12 +264,15 @@ class Emulator:
             return
         cb405, pic, lines, schedule = self._cb405, self._pic, self._line_list, self.schedule
         line_a, line_b = lines
+        # the methods asked at every instant, bound once
+        board_event_a, board_event_b = line_a.next_board_event_time, line_b.next_board_event_time
+        cb405_event, pic_event, schedule_next = cb405.next_event_time, pic.next_event_time, schedule.next_time
+        wait_until = clock.wait_until if clock.realtime else None
+        move_world = self._move_world_to
         repeats = 0
         while True:
-            t_other = min(
-                line_a.next_board_event_time(), line_b.next_board_event_time(), cb405.next_event_time(), schedule.next_time()
-            )
-            t_pic = pic.next_event_time()
+            t_other = min(board_event_a(), board_event_b(), cb405_event(), schedule_next())
+            t_pic = pic_event()
             t_event = t_pic if t_pic < t_other else t_other
             t_next = t_event if t_event < t else t
             if t_next < now:
@@ -277,14 +280,15 @@ class Emulator:
             repeats = repeats + 1 if t_next == now else 0
             if repeats > _MAX_EVENTS_AT_ONE_INSTANT:
                 raise EmulatorError(f"emulator: components keep asking to run at t = {now!r} s")
-            clock.wait_until(t_next)
+            if wait_until is not None:
+                wait_until(t_next)
             if t_event > t_next:
                 # nothing is due: only bytes move (they change nothing outside their line)
                 clock.advance_to(t_next)
-                for line in lines:
-                    line.advance(t_next)
+                line_a.advance(t_next)
+                line_b.advance(t_next)
                 return
-            self._move_world_to(t_next)
+            move_world(t_next)
             if t_pic < t_other and t_next < t:
                 # Only a ranging ends here: the CB405 is already at t_next (the world's last step took it
                 # there), no event is due, and the lines' bytes can wait for the next advance (their
@@ -301,8 +305,8 @@ class Emulator:
                 # an event changed the plant (joystick, estop, sensors): the boards see it at once
                 cb405.advance(t_next)
                 pic.advance(t_next)
-            for line in lines:
-                line.advance(t_next)
+            line_a.advance(t_next)
+            line_b.advance(t_next)
             # whatever ran at this instant may have changed a setpoint, a mode or the joystick
             self._speeds_may_change = True
             now = t_next

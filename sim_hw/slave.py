@@ -115,7 +115,7 @@ class ModbusSlave:
             return None
         self.requests += 1
         try:
-            request = decode_request(raw)
+            request = decode_request(raw, crc_checked=True)  # crc_ok above
         except ModbusException as refusal:
             self.board.advance(t)
             self.exceptions += 1

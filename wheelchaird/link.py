@@ -296,7 +296,7 @@ class BoardLink:
                 raw = decoder.next_frame_bytes()
                 if raw is not None:
                     try:
-                        frame = decode_response(raw, expect=attempt.request)
+                        frame = decode_response(raw, expect=attempt.request, crc_checked=True)  # framed by the decoder
                     except ProtocolError:  # a stale reply, another board's, a nonsense exception code
                         self.counters.mismatches += 1
                         received = max(0, received - len(raw))

@@ -24,6 +24,7 @@ from tests.firmware_protocol import strategies as fs
 def test_request_round_trip(request) -> None:  # type: ignore[no-untyped-def]
     raw = encode(request)
     assert decode_request(raw) == request
+    assert decode_request(raw, crc_checked=True) == request  # a caller that checked the CRC skips the pass
     assert check_request(raw) == len(raw)
 
 
@@ -36,6 +37,7 @@ def test_unknown_request_round_trip(request) -> None:  # type: ignore[no-untyped
 def test_response_round_trip(response) -> None:  # type: ignore[no-untyped-def]
     raw = encode(response)
     assert decode_response(raw) == response
+    assert decode_response(raw, crc_checked=True) == response
     assert check_response(raw) == len(raw)
 
 
