@@ -140,10 +140,8 @@ def _check_u16(name: str, value: int) -> None:
 def _check_values(values: tuple[int, ...], most: int) -> None:
     if not 1 <= len(values) <= most:
         raise FrameError(f"register count must be 1..{most}, got {len(values)}")
-    for value in values:  # the common case in one pass; the error names the first bad value
-        if not isinstance(value, int) or not 0 <= value <= 0xFFFF:
-            break
-    else:
+    # The common case in C: only plain ints (a bool or an int subclass takes the long way), all in range.
+    if set(map(type, values)) == {int} and min(values) >= 0 and max(values) <= 0xFFFF:
         return
     for i, value in enumerate(values):
         _check_u16(f"values[{i}]", value)

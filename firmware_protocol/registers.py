@@ -266,9 +266,11 @@ PIC_INPUT_COUNT = 32  # registers 0..31, one read
 def _words_to_fields(block: RegisterMap, values: Sequence[int], count: int) -> dict[str, int]:
     if len(values) != count:
         raise RegisterError(f"{block.board} input block has {count} registers, got {len(values)}")
-    for i, v in enumerate(values):
-        if not isinstance(v, int) or not 0 <= v <= 0xFFFF:
-            raise RegisterError(f"{block.board} input register {i} is not a u16: {v!r}")
+    # the common case in C (plain ints in range); otherwise name the first bad one
+    if not (set(map(type, values)) == {int} and min(values) >= 0 and max(values) <= 0xFFFF):
+        for i, v in enumerate(values):
+            if not isinstance(v, int) or not 0 <= v <= 0xFFFF:
+                raise RegisterError(f"{block.board} input register {i} is not a u16: {v!r}")
     out: dict[str, int] = {}
     for name, address, width, signed in block.codec:  # Register.from_words, unrolled
         if address + width > count:
@@ -353,14 +355,18 @@ class PicInputs:
     ages_ms: tuple[int, ...]
 
 
+_RANGE_NAMES = tuple(f"RANGE_{i}" for i in range(PIC_CHANNELS))
+_AGE_NAMES = tuple(f"AGE_{i}" for i in range(PIC_CHANNELS))
+
+
 def decode_pic_inputs(values: Sequence[int]) -> PicInputs:
     """PicInputs from the 32 raw values of a read of input registers 0..31."""
     f = _words_to_fields(PIC_INPUTS, values, PIC_INPUT_COUNT)
     return PicInputs(
         board_id=f["BOARD_ID"], fw_version=f["FW_VERSION"], status=PicStatus(f["STATUS"]),
         sensor_count=f["SENSOR_COUNT"], sweep_seq=f["SWEEP_SEQ"], tick_ms=f["TICK_MS"],
-        ranges_mm=tuple(f[f"RANGE_{i}"] for i in range(PIC_CHANNELS)),
-        ages_ms=tuple(f[f"AGE_{i}"] for i in range(PIC_CHANNELS)),
+        ranges_mm=tuple(map(f.__getitem__, _RANGE_NAMES)),
+        ages_ms=tuple(map(f.__getitem__, _AGE_NAMES)),
     )
 
 
@@ -371,8 +377,8 @@ def encode_pic_inputs(inputs: PicInputs) -> list[int]:
     named = {
         "BOARD_ID": inputs.board_id, "FW_VERSION": inputs.fw_version, "STATUS": int(inputs.status),
         "SENSOR_COUNT": inputs.sensor_count, "SWEEP_SEQ": inputs.sweep_seq, "TICK_MS": inputs.tick_ms,
-        **{f"RANGE_{i}": r for i, r in enumerate(inputs.ranges_mm)},
-        **{f"AGE_{i}": a for i, a in enumerate(inputs.ages_ms)},
+        **dict(zip(_RANGE_NAMES, inputs.ranges_mm)),
+        **dict(zip(_AGE_NAMES, inputs.ages_ms)),
     }
     return _fields_to_words(PIC_INPUTS, named, PIC_INPUT_COUNT)
 

@@ -46,7 +46,12 @@ from sim_hw.slave import RegisterBoard
 # Snap a wheel to its target when this close (mm/s): float rounding of the ramp's end time.
 _SNAP_MM_S = 1e-6
 # The modes as plain names: an Enum member looked up on its class costs more than the comparison.
-_STOP, _AUTO = Mode.STOP, Mode.AUTO
+_STOP, _AUTO, _MANUAL = Mode.STOP, Mode.AUTO, Mode.MANUAL
+_MOTORS_ENABLED, _MANUAL_ACTIVE, _JOYSTICK_DEFLECTED, _WATCHDOG_TRIPPED, _MOTOR_FAULT, _ESTOP, _BATTERY_LOW = (
+    int(Cb405Status.MOTORS_ENABLED), int(Cb405Status.MANUAL_ACTIVE), int(Cb405Status.JOYSTICK_DEFLECTED),
+    int(Cb405Status.WATCHDOG_TRIPPED), int(Cb405Status.MOTOR_FAULT), int(Cb405Status.ESTOP),
+    int(Cb405Status.BATTERY_LOW),
+)
 
 
 @dataclass(frozen=True, slots=True)
@@ -146,22 +151,22 @@ class Cb405Firmware(RegisterBoard):
 
     def status(self) -> Cb405Status:
         """The STATUS bits now."""
-        s = Cb405Status(0)
+        bits = 0  # as plain ints, one Cb405Status made at the end (an IntFlag `|` is a Python call)
         if self._motors_enabled():
-            s |= Cb405Status.MOTORS_ENABLED
-        if self._mode == Mode.MANUAL:
-            s |= Cb405Status.MANUAL_ACTIVE
+            bits |= _MOTORS_ENABLED
+        if self._mode == _MANUAL:
+            bits |= _MANUAL_ACTIVE
         if self._deflected():
-            s |= Cb405Status.JOYSTICK_DEFLECTED
+            bits |= _JOYSTICK_DEFLECTED
         if self._tripped:
-            s |= Cb405Status.WATCHDOG_TRIPPED
+            bits |= _WATCHDOG_TRIPPED
         if self._fault:
-            s |= Cb405Status.MOTOR_FAULT
+            bits |= _MOTOR_FAULT
         if self._estop:
-            s |= Cb405Status.ESTOP
+            bits |= _ESTOP
         if self.plant.battery_mv() < self.battery_low_mv:
-            s |= Cb405Status.BATTERY_LOW
-        return s
+            bits |= _BATTERY_LOW
+        return Cb405Status(bits)
 
     # ------------------------------------------------------------------ time
     def advance(self, t: float) -> None:

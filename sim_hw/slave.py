@@ -72,7 +72,7 @@ class RegisterBoard(ABC):
                     block, words = self.holding_map, self.holding_words()
                 block.check_span(request.start, request.count)
                 span = range(request.start, request.start + request.count)
-                return ReadResponse(address, request.function, tuple(words[a] for a in span))
+                return ReadResponse(address, request.function, tuple(map(words.__getitem__, span)))
             if isinstance(request, WriteSingleRequest):
                 self.write_holding(self.holding_map.check_write(request.register, [request.value]), t)
                 return WriteSingleResponse(address, request.register, request.value)
