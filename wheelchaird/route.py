@@ -287,7 +287,7 @@ class RoutePlanner:
         known = float((steps * flat[np.asarray(cells[1:], dtype=int)]).sum()) if len(cells) > 1 else 0.0
         c0 = float(static.cost[start_i])
         if known > c0 * (1.0 + 1e-9) + 1e-9:  # else: the map's route is as dear as ever, still the cheapest
-            cells = self.fields.toward(static, factor, changed, start_i)
+            cells = self.fields.toward(static, factor, changed, start_i, known)
         self._ways[key] = cells
         while len(self._ways) > 4:
             self._ways.popitem(last=False)

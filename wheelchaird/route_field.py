@@ -129,8 +129,8 @@ class CostFields:
             self._graph = (factor, graph)
         return graph
 
-    def toward(self, static: Field, factor: np.ndarray, changed: np.ndarray, start: int, margin: int = 10
-               ) -> list[int] | None:
+    def toward(self, static: Field, factor: np.ndarray, changed: np.ndarray, start: int, bound: float = math.inf,
+               margin: int = 10) -> list[int] | None:
         """The cheapest way from `start` to the static field's goal on the cost factors `factor`
         (ny, nx), which are nowhere below the factors `static` was computed on and differ from them
         only at the flat cells `changed` (None: there is none).
@@ -143,7 +143,9 @@ class CostFields:
         goal in it), so it costs at least the window's way to b plus h(b). The cheapest such end
         is the answer when the map's route from it meets no changed cell (then it costs h(b)).
         Else, or when the window would be over a third of the grid, one Dijkstra from the goal over the
-        whole grid (a goal walled off ends it with the goal's own region)."""
+        whole grid, to cost `bound` at most (what a known way from the start costs, if any): the map's
+        weights with those of the steps into the changed cells rewritten (a goal walled off ends it
+        with the goal's own region)."""
         flat = np.ascontiguousarray(factor, dtype=float).ravel()
         changed = np.asarray(changed, dtype=np.int64)
         if len(changed):
@@ -155,7 +157,28 @@ class CostFields:
                 found = self._toward_window(static, flat, changed, start, (x0, x1, y0, y1))
                 if found is not False:
                     return found  # type: ignore[return-value]
-        return self.search(factor, static.goal).path(start)
+        return self._toward_grid(static, flat, changed, start, bound)
+
+    def _toward_grid(self, static: Field, flat: np.ndarray, changed: np.ndarray, start: int, bound: float
+                     ) -> list[int] | None:
+        """`toward` by one Dijkstra from the goal over the whole grid, to cost `bound` at most."""
+        self.searches += 1
+        same = None
+        if self._graph is not None:
+            same = flat == self._graph[0].ravel()
+            same[changed] = True
+        if same is not None and same.all():
+            weights = self._graph[1].data.copy()  # the kept graph's: only the changed cells' rows differ
+            counts = self._indptr[changed + 1] - self._indptr[changed]
+            entries = np.repeat(self._indptr[changed] - np.concatenate([[0], np.cumsum(counts)[:-1]]), counts) + np.arange(
+                int(counts.sum()))
+            weights[entries] = self._steps[entries] * flat[self._rows[entries]]
+            graph = csr_matrix((weights, self._indices, self._indptr), shape=(len(flat), len(flat)))
+        else:
+            graph = self.graph(flat.reshape(self.ny, self.nx))
+        limit = bound * (1.0 + 1e-9) + 1e-9 if math.isfinite(bound) else np.inf
+        cost, pred = dijkstra(graph, directed=True, indices=int(static.goal), return_predecessors=True, limit=limit)
+        return Field(int(static.goal), cost, pred).path(start)
 
     def _window_graph(self, wx: int, wy: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(rows, columns, step lengths, CSR row pointers, each local cell's flat offset) of the

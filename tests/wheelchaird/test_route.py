@@ -206,7 +206,7 @@ def test_the_windowed_search_round_random_echoes_is_as_cheap_as_the_whole_grid()
     rng = np.random.default_rng(5)
     branches = {"window": 0, "grid": 0}
     assert planner.plan(start, goal) is not None  # the map's field: searched once, before counting
-    window, grid = planner.fields._toward_window, planner.fields.search
+    window, grid = planner.fields._toward_window, planner.fields._toward_grid
 
     def counted_window(*args):  # type: ignore[no-untyped-def]
         out = window(*args)
@@ -218,7 +218,7 @@ def test_the_windowed_search_round_random_echoes_is_as_cheap_as_the_whole_grid()
         return grid(*args)
 
     planner.fields._toward_window = counted_window  # type: ignore[method-assign]
-    planner.fields.search = counted_grid  # type: ignore[method-assign]
+    planner.fields._toward_grid = counted_grid  # type: ignore[method-assign]
     for k in range(40):
         centre = rng.uniform([0.5, 0.5], [7.5, 5.5])
         echoes = centre + rng.normal(0.0, 0.3 if k % 2 else 0.8, (int(rng.integers(3, 30)), 2))
