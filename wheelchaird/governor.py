@@ -354,10 +354,17 @@ class Governor:
     def _ramp_reach_m(self, command: tuple[float, float]) -> float:
         """How far from where it is now the axle's middle can get along `ramp_trajectory` (with a
         positive acceleration limit): no wheel is faster than the fastest of the ramp's start and
-        its command, for at most the ramp's 80 steps of 50 ms (the rounding of their sum: far
-        below 1e-9 of it). NaN when a speed is NaN: then no pose of the ramp is a number either."""
+        its command, for the steps of one period (one more for the rounding of the time) and of
+        braking from that speed (one more, and one for the rounding of the speed), at most 80
+        (and the rounding of the sum of the steps' travel: far below 1e-9 of it). NaN when a speed
+        is NaN: then no pose of the ramp is a number either."""
+        s = self.settings
         fastest = max(abs(self.previous[0]), abs(self.previous[1]), abs(command[0]), abs(command[1]))
-        return fastest * _RAMP_DT_S * _RAMP_MAX_STEPS * (1.0 + 1e-9)
+        a_step = s.max_accel_m_s2 * _RAMP_DT_S
+        steps = _RAMP_MAX_STEPS
+        if math.isfinite(fastest) and math.isfinite(s.period_s) and a_step > 0.0:
+            steps = min(steps, math.ceil(s.period_s / _RAMP_DT_S) + 1 + math.ceil(fastest / a_step) + 2)
+        return fastest * _RAMP_DT_S * steps * (1.0 + 1e-9)
 
     def ramp_contact(self, command: tuple[float, float], points: np.ndarray) -> bool:
         """Whether the footprint (widened by the margin) meets any point along `ramp_trajectory`."""
@@ -587,7 +594,10 @@ class EchoMemory:
         x, y, th = pose
         c, s = math.cos(th), math.sin(th)
         dx, dy = world[:, 0] - x, world[:, 1] - y
-        return np.stack([c * dx + s * dy, -s * dx + c * dy], axis=-1)
+        body = np.empty((len(world), 2))
+        body[:, 0] = c * dx + s * dy
+        body[:, 1] = -s * dx + c * dy
+        return body
 
     def _keep(self, mask: np.ndarray) -> None:
         self._points, self._times = self._points[mask], self._times[mask]
@@ -614,13 +624,18 @@ class EchoMemory:
             return
         t_s = self._age_clock(t_s, pose)
         # Forget by distance (out of reach), by age (unconfirmed points, and confirmed ones
-        # far from the chair) and by evidence (a beam looking through).
+        # far from the chair) and by evidence (a beam looking through): one mask for all three
+        # (what a beam does to a point does not depend on the others).
         if len(self._points):
             dist = np.hypot(self._points[:, 0] - pose[0], self._points[:, 1] - pose[1])
-            keep = (self._times >= t_s - self.memory_s) | (self._confirmed & (dist <= self.hold_within_m))
-            self._keep(keep & (dist <= self.forget_beyond_m))
-        if len(self._points):
-            self._look(pose, sonars, ranges_m)
+            keep = ((self._times >= t_s - self.memory_s) | (self._confirmed & (dist <= self.hold_within_m))) & (
+                dist <= self.forget_beyond_m)
+            looked = self._look(pose, sonars, ranges_m)
+            if looked is not None:
+                seen_through, confirm = looked
+                self._confirmed = self._confirmed | (confirm & ~seen_through)
+                keep &= ~seen_through
+            self._keep(keep)
         skip = explained if explained is not None else [False] * len(self.sonars)
         new = [(i, m, r) for i, (m, r, known) in enumerate(zip(sonars, ranges_m, skip))
                if r is not None and math.isfinite(r) and r <= self.max_range_m and not known]
@@ -645,26 +660,29 @@ class EchoMemory:
             self._keep(keep_idx)
             self._confirmed = any_confirmed[order]
 
-    def _look(self, pose: Sequence[float], sonars: Sequence[SonarMount], ranges_m: Sequence[float | None]) -> None:
-        """Clear the points a beam looks through (from about where they were heard), and confirm
-        those a beam hears again from a new place; one row per sensor with a usable reading."""
-        rows = [(m, r) for m, r in zip(sonars, ranges_m) if r is None or math.isfinite(r)]
+    def _look(self, pose: Sequence[float], sonars: Sequence[SonarMount], ranges_m: Sequence[float | None],
+              ) -> tuple[np.ndarray, np.ndarray] | None:
+        """Which points a beam looks through (from about where they were heard), and which a beam
+        hears again from a new place; one row per sensor with a usable reading (None: none has)."""
+        rows = []
+        for m, r in zip(sonars, ranges_m):
+            if r is not None and not math.isfinite(r):
+                continue
+            # what the beam reaches: its range less the margin, or twice the range limit when silent;
+            # the range an echo confirms points at (NaN: none, the beam heard nothing near enough)
+            reach = (self.max_range_m * 2.0 if r is None else r) - self.clear_margin_m
+            echo = r if r is not None and r <= self.max_range_m else math.nan
+            rows.append((m.x, m.y, m.theta, m.half_angle, reach, echo, *self._sensor_pose(pose, m)))
         if not rows:
-            return
+            return None
+        table = np.array(rows)
+        mx, my, mth, half, reach, echo, sx, sy, sth = (table[:, i:i + 1] for i in range(9))
         body = self._to_body(pose, self._points)
         px, py = self._points[:, 0], self._points[:, 1]
         ox, oy = self._origins[:, 0], self._origins[:, 1]
-        mx = np.array([m.x for m, _ in rows])[:, None]
-        my = np.array([m.y for m, _ in rows])[:, None]
-        half = np.array([m.half_angle for m, _ in rows])[:, None]
-        # what each beam reaches: its range less the margin, or twice the range limit when silent
-        reach = np.array([(self.max_range_m * 2.0 if r is None else r) - self.clear_margin_m for _, r in rows])[:, None]
-        sensor = np.array([self._sensor_pose(pose, m) for m, _ in rows])
-        sx, sy, sth = sensor[:, 0:1], sensor[:, 1:2], sensor[:, 2:3]
         dx, dy = body[:, 0] - mx, body[:, 1] - my
         rho = np.hypot(dx, dy)
-        off = np.abs(np.remainder(np.arctan2(dy, dx) - np.array([m.theta for m, _ in rows])[:, None] + math.pi,
-                                  math.tau) - math.pi)
+        off = np.abs(np.remainder(np.arctan2(dy, dx) - mth + math.pi, math.tau) - math.pi)
         # A beam that hears nothing at a point clears it only when it looks at it from
         # about where it was heard: a face that echoed back along one line of sight
         # reflects a beam from far off that line away (specular), so silence from
@@ -674,15 +692,10 @@ class EchoMemory:
         cos_view = (heard_x * nx + heard_y * ny) / np.maximum(np.hypot(heard_x, heard_y) * np.hypot(nx, ny), 1e-9)
         similar = cos_view >= self._cos_same_view
         seen_through = ((off <= 0.8 * half) & (rho < reach) & similar).any(axis=0)
-        echo = [k for k, (_, r) in enumerate(rows) if r is not None and r <= self.max_range_m]
-        if echo:
-            e = np.array(echo)
-            ranges = np.array([rows[k][1] for k in echo], dtype=float)[:, None]
-            moved = (np.hypot(ox - sx[e], oy - sy[e]) > self.new_view_m) | (
-                np.abs(np.remainder(self._origins[:, 2] - sth[e] + math.pi, math.tau) - math.pi) > self.new_view_rad)
-            confirm = ((off[e] <= half[e]) & (np.abs(rho[e] - ranges) <= self.confirm_m) & moved).any(axis=0)
-            self._confirmed = self._confirmed | (confirm & ~seen_through)
-        self._keep(~seen_through)
+        moved = (np.hypot(ox - sx, oy - sy) > self.new_view_m) | (
+            np.abs(np.remainder(self._origins[:, 2] - sth + math.pi, math.tau) - math.pi) > self.new_view_rad)
+        confirm = ((off <= half) & (np.abs(rho - echo) <= self.confirm_m) & moved).any(axis=0)
+        return seen_through, confirm
 
     def points_body(self, pose: Sequence[float]) -> np.ndarray:
         """The remembered points in the body frame at `pose`."""

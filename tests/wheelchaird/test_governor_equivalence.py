@@ -160,3 +160,14 @@ def test_echo_memory_remembers_and_forgets_as_the_plain_one(steps: list, x: floa
         for sectors in ([0, 1, 2], [4, 1, 5]):
             assert new.sector_ranges(pose, sectors) == old.sector_ranges(pose, sectors)
             assert new.sector_ranges(pose, sectors, body=new.points_body(pose)) == old.sector_ranges(pose, sectors)
+
+
+@settings(max_examples=400, deadline=None)
+@given(limits, speed, speed, speed, speed)
+def test_the_ramp_stays_within_its_reach(limits: GovernorSettings, pl: float, pr: float, l: float, r: float) -> None:
+    # ramp_contact skips the points beyond this reach (plus the footprint's): it must bound every pose
+    g = Governor(limits, FOOTPRINT, TRACK, SONARS)
+    g.previous = (pl, pr)
+    poses = g.ramp_trajectory((l, r))
+    reach = g._ramp_reach_m((l, r))
+    assert np.abs(poses[:, :2]).max() <= reach
