@@ -379,6 +379,8 @@ class Daemon:
         return item.reply
 
     def _drain_requests(self) -> None:
+        if self._requests.empty():  # the usual cycle: nothing asked (one put later is taken next time)
+            return
         with self._busy:
             self._drain()
 

@@ -687,14 +687,22 @@ class EchoMemory:
         # about where it was heard: a face that echoed back along one line of sight
         # reflects a beam from far off that line away (specular), so silence from
         # there is no evidence that the point is empty.
-        heard_x, heard_y = px - ox, py - oy
-        nx, ny = px - sx, py - sy
-        cos_view = (heard_x * nx + heard_y * ny) / np.maximum(np.hypot(heard_x, heard_y) * np.hypot(nx, ny), 1e-9)
-        similar = cos_view >= self._cos_same_view
-        seen_through = ((off <= 0.8 * half) & (rho < reach) & similar).any(axis=0)
-        moved = (np.hypot(ox - sx, oy - sy) > self.new_view_m) | (
-            np.abs(np.remainder(self._origins[:, 2] - sth + math.pi, math.tau) - math.pi) > self.new_view_rad)
-        confirm = ((off <= half) & (np.abs(rho - echo) <= self.confirm_m) & moved).any(axis=0)
+        # (each view test only where a beam could clear or confirm at all)
+        through = (off <= 0.8 * half) & (rho < reach)
+        if through.any():
+            heard_x, heard_y = px - ox, py - oy
+            nx, ny = px - sx, py - sy
+            cos_view = (heard_x * nx + heard_y * ny) / np.maximum(np.hypot(heard_x, heard_y) * np.hypot(nx, ny), 1e-9)
+            seen_through = (through & (cos_view >= self._cos_same_view)).any(axis=0)
+        else:
+            seen_through = np.zeros(len(px), dtype=bool)
+        again = (off <= half) & (np.abs(rho - echo) <= self.confirm_m)
+        if again.any():
+            moved = (np.hypot(ox - sx, oy - sy) > self.new_view_m) | (
+                np.abs(np.remainder(self._origins[:, 2] - sth + math.pi, math.tau) - math.pi) > self.new_view_rad)
+            confirm = (again & moved).any(axis=0)
+        else:
+            confirm = np.zeros(len(px), dtype=bool)
         return seen_through, confirm
 
     def points_body(self, pose: Sequence[float]) -> np.ndarray:

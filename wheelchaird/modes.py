@@ -127,6 +127,7 @@ class ModeMachine:
 
     def __init__(self, switch: Switch) -> None:
         self._chart = _Chart()
+        self._mode = str(self._chart.current_state_value)  # read a dozen times a cycle: kept, set on every send
         self.switch = switch
         self.goal: tuple[float, float] | None = None
         self.reason: str | None = None
@@ -135,7 +136,7 @@ class ModeMachine:
 
     @property
     def mode(self) -> str:
-        return str(self._chart.current_state_value)
+        return self._mode
 
     @property
     def driving(self) -> bool:
@@ -144,7 +145,10 @@ class ModeMachine:
     def _send(self, event: str, reason: str | None = None) -> bool:
         """Send an event; on a change of state, the reason becomes `reason`."""
         before = self.mode
-        self._chart.send(event)
+        try:
+            self._chart.send(event)
+        finally:  # the chart's state is the mode, whatever the send did
+            self._mode = str(self._chart.current_state_value)
         if self.mode != before:
             self.reason = reason
             return True
