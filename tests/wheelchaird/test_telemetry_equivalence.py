@@ -15,6 +15,7 @@ from pathlib import PurePosixPath
 from typing import Any
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -56,9 +57,16 @@ def _outcome(fn: Any, obj: Any) -> tuple[str, str]:
         return (type(exc).__name__, str(exc))
 
 
-@settings(max_examples=1500, deadline=None)
+@settings(max_examples=300, deadline=None)
 @given(st.dictionaries(st.text(max_size=6), values, max_size=8))
 def test_any_record_is_written_as_the_careful_path_writes_it(record: dict[str, Any]) -> None:
+    assert _outcome(_dumps, record) == _outcome(careful, record)
+
+
+@pytest.mark.slow
+@settings(max_examples=5000, deadline=None)
+@given(st.dictionaries(st.text(max_size=6), values, max_size=8))
+def test_many_records_are_written_as_the_careful_path_writes_them(record: dict[str, Any]) -> None:
     assert _outcome(_dumps, record) == _outcome(careful, record)
 
 
