@@ -9,8 +9,9 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from tests.wheelchaird.default_chair import FOOTPRINT, TRACK
+from tests.wheelchaird.default_chair import SONARS as DEFAULT_SONARS
 from wheelchaird.governor import (
-    Footprint,
     Governor,
     GovernorResult,
     GovernorSettings,
@@ -19,15 +20,8 @@ from wheelchaird.governor import (
     echo_arc,
 )
 
-FOOTPRINT = Footprint(length=1.1, width=0.65, axle_to_back=0.3)
-TRACK = 0.56
 # the default chair's mounts: left, front, right, rear
-SONARS = [
-    SonarMount(0.75, 0.30, 1.05, 0.26),
-    SonarMount(0.80, 0.0, 0.0, 0.26),
-    SonarMount(0.75, -0.30, -1.05, 0.26),
-    SonarMount(-0.30, 0.0, math.pi, 0.26),
-]
+SONARS = DEFAULT_SONARS[:4]
 FAR = [None, None, None, None]
 
 

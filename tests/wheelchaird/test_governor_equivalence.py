@@ -15,20 +15,10 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from tests.wheelchaird.default_chair import FOOTPRINT, SONARS, TRACK
 from tests.wheelchaird.reference import governor_v0 as ref
-from wheelchaird.governor import Footprint, Governor, GovernorSettings, SonarMount, SweptRegion, echo_arc, echo_arcs
+from wheelchaird.governor import Governor, GovernorSettings, SonarMount, SweptRegion, echo_arc, echo_arcs
 
-FOOTPRINT = Footprint(length=1.1, width=0.65, axle_to_back=0.3)
-TRACK = 0.56
-# the default chair's six rangers (config/chair.toml)
-SONARS = [
-    SonarMount(0.75, 0.30, 1.05, 0.26),
-    SonarMount(0.80, 0.0, 0.0, 0.26),
-    SonarMount(0.75, -0.30, -1.05, 0.26),
-    SonarMount(-0.30, 0.0, math.pi, 0.26),
-    SonarMount(0.80, 0.25, 0.5, 0.26),
-    SonarMount(0.80, -0.25, -0.5, 0.26),
-]
 # x and y values the footprint's edges (and their margins) sit on: points exactly there, and a hair off
 EDGES = [FOOTPRINT.front_x, FOOTPRINT.back_x, FOOTPRINT.width / 2.0, -FOOTPRINT.width / 2.0,
          FOOTPRINT.front_x + 0.05, FOOTPRINT.back_x - 0.05, FOOTPRINT.width / 2.0 + 0.05,

@@ -13,21 +13,13 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from tests.wheelchaird.default_chair import SONARS
 from tests.wheelchaird.reference import mapwalls_v0 as ref
 from wheelchaird.governor import SonarMount
 from wheelchaird.mapfile import load_map
 from wheelchaird.mapwalls import MapWalls
 
 ROOT = __import__("pathlib").Path(__file__).resolve().parents[2]
-SONARS = [
-    SonarMount(0.75, 0.30, 1.05, 0.26),
-    SonarMount(0.80, 0.0, 0.0, 0.26),
-    SonarMount(0.75, -0.30, -1.05, 0.26),
-    SonarMount(-0.30, 0.0, math.pi, 0.26),
-    SonarMount(0.80, 0.25, 0.5, 0.26),
-    SonarMount(0.80, -0.25, -0.5, 0.26),
-]
-
 coordinate = st.floats(-6.0, 6.0)
 segment = st.tuples(coordinate, coordinate, coordinate, coordinate)
 maps = st.lists(segment, min_size=1, max_size=12).map(lambda s: np.array(s, dtype=float))

@@ -1,8 +1,9 @@
 """The safety governor's checks as they were before they were made fast (commit 7febfd2), for the tests.
 
-Frozen on purpose: `test_governor_equivalence.py` draws random commands, ranges,
-mounts and points and asserts the governor refuses, slows and passes exactly
-what this plain, one-point-at-a-time-readable version did, bit for bit.
+Frozen on purpose: `test_governor_equivalence.py` draws random commands, ramp starts,
+mounts and points and asserts the governor refuses, slows and passes exactly what
+this plain version did, bit for bit. Only the methods that changed are here (the
+rest is inherited: it is the same code).
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from wheelchaird import governor
 from wheelchaird.governor import (
     _ARC_SAMPLES,
     _EPS_SPEED,
@@ -19,6 +21,8 @@ from wheelchaird.governor import (
     _RAMP_MAX_STEPS,
     _SCALES,
     _TRAVEL_SAMPLES,
+    AHEAD_SLACK_M,
+    DEDUP_M,
     Footprint,
     GovernorResult,
     GovernorSettings,
@@ -26,24 +30,8 @@ from wheelchaird.governor import (
 )
 
 
-class SweptRegion:
-    """The part of the plane the footprint would cover over the next stop distance.
-
-    For a command (v, omega) the chair moves on a circle (or a line). A point p
-    (body frame, now) is hit if, for some time tau in [0, tau_max], p seen from
-    the chair's future pose lies inside the footprint widened sideways by the
-    margin. tau_max is the time in which the fastest point of the footprint
-    travels stop_distance_m. This one rule gives the three cases of the design:
-    straight ahead it is the corridor |y| <= width/2 + margin, front edge <= x <=
-    front edge + stop distance; straight back the same behind the chair; on the
-    spot, the arcs that the corners sweep.
-    """
-
-    def __init__(self, footprint: Footprint, track_m: float, stop_distance_m: float, margin_m: float) -> None:
-        self.footprint = footprint
-        self.track_m = track_m
-        self.stop_distance_m = stop_distance_m
-        self.margin_m = margin_m
+class SweptRegion(governor.SweptRegion):
+    """The swept region as it was: every point tested at every sampled pose."""
 
     def _inside(self, points: np.ndarray, margin_m: float) -> np.ndarray:
         fp = self.footprint
@@ -110,32 +98,14 @@ def echo_arc(mount: SonarMount, range_m: float, samples: int = _ARC_SAMPLES) -> 
     return np.stack([mount.x + range_m * np.cos(angles), mount.y + range_m * np.sin(angles)], axis=-1)
 
 
-class Governor:
-    """Stateful (it remembers the previous command for the acceleration limit)."""
+class Governor(governor.Governor):
+    """The governor as it was: one check per sensor, the ramp simulated and tested at every point."""
 
-    def __init__(
-        self,
-        settings: GovernorSettings,
-        footprint: Footprint,
-        track_m: float,
-        sonars: Sequence[SonarMount],
-    ) -> None:
-        self.settings = settings
-        self.sonars = list(sonars)
+    def __init__(self, settings: GovernorSettings, footprint: Footprint, track_m: float,
+                 sonars: Sequence[SonarMount]) -> None:
+        super().__init__(settings, footprint, track_m, sonars)
         self.region = SweptRegion(footprint, track_m, settings.stop_distance_m, settings.lateral_margin_m)
-        self.previous = (0.0, 0.0)
-        # An echo farther than this from its sensor cannot reach the swept region.
         self._relevant_m = self.travel_m(settings.max_wheel_speed_m_s, settings.max_wheel_speed_m_s) + footprint.length + footprint.width
-
-    def reset(self, left_m_s: float = 0.0, right_m_s: float = 0.0) -> None:
-        """Forget the ramp (after a stop, a fault or manual driving: start from what the wheels do)."""
-        left = left_m_s if math.isfinite(left_m_s) else 0.0
-        right = right_m_s if math.isfinite(right_m_s) else 0.0
-        self.previous = (left, right)
-
-    def _zero(self, reason: str) -> GovernorResult:
-        self.previous = (0.0, 0.0)
-        return GovernorResult(0.0, 0.0, reason, stopped=True)
 
     def ramp_trajectory(self, command: tuple[float, float]) -> np.ndarray:
         """Poses (M x 3, body frame now) the chair really goes through: the wheels ramp at the
@@ -189,13 +159,6 @@ class Governor:
             & (points[..., 0] <= fp.front_x + margin_m)
             & (np.abs(points[..., 1]) <= fp.width / 2.0 + margin_m)
         )
-
-    def travel_m(self, left_m_s: float, right_m_s: float) -> float:
-        """How far the fastest footprint point may go before the chair can have stopped:
-        a period at this speed, then braking at the acceleration limit, plus the stop distance."""
-        s = self.settings
-        v = self.region.fastest_point_m_s(left_m_s, right_m_s)
-        return s.stop_distance_m + v * s.period_s + v * v / (2.0 * s.max_accel_m_s2)
 
     def obstacle(self, left_m_s: float, right_m_s: float, ranges_m: Sequence[float | None],
                  travel_m: float | None = None, explained: Sequence[bool] | None = None,
@@ -276,98 +239,8 @@ class Governor:
         return GovernorResult(left_m_s, right_m_s, reason)
 
 
-# A cycle in which the chair moved less than this did not age the remembered echoes.
-MOVED_M = 0.01
-MOVED_RAD = 0.01
-# Remembered points closer together than this are one point (m).
-DEDUP_M = 0.02
-# A remembered point steers the switch and the avoidance only when it lies ahead of the
-# front edge less this (m): one beside the chair is where no beam of the paper's layout
-# looks, and steering away from it turns the chair into whatever is on its other side
-# (the governor already keeps the chair from turning into it).
-AHEAD_SLACK_M = 0.1
-
-
-class EchoMemory:
-    """Recent echoes kept in the odometry frame, so an obstacle that left every beam is not forgotten.
-
-    The sonars are sparse: a carton seen ahead at 0.9 m leaves the narrow
-    front beam as the chair closes in, and nothing sees the chair's front
-    corners up close. So each echo's arc (where it could have come from) is
-    remembered in the odometry frame (dead reckoning is exact enough over a
-    few metres), and forgotten point by point as soon as a later beam looks
-    through it (the sensor reads farther than the point: that part of the arc
-    was empty). What is left is checked by the governor like a live echo, and
-    fed to the switch and the avoidance controller as the range of the sector
-    it lies in.
-
-    An arc is where the echo *may* have come from: one point of it is the
-    obstacle, the rest is usually empty air. A point that a second echo, heard
-    from another place, puts at the same spot (within `confirm_m`) is
-    *confirmed*: two views agree that something is there (triangulation of
-    sonar arcs). Confirmed points near the chair (within `hold_within_m`) never
-    age: only a beam looking through them clears them, so a real obstacle in a
-    blind sector beside the chair cannot be forgotten while the chair
-    manoeuvres next to it (paper-exp1 seed 108 collided that way when every
-    point aged). Unconfirmed points, the arcs' empty spread, age out after
-    `memory_s` seconds of motion, as do points far from the chair, so one
-    echo's spread cannot block a route for good.
-    """
-
-    def __init__(self, sonars: Sequence[SonarMount], memory_s: float = 30.0, max_range_m: float = 1.5,
-                 clear_margin_m: float = 0.05, hold_within_m: float = 1.6, confirm_m: float = 0.06,
-                 new_view_m: float = 0.1, new_view_rad: float = 0.15, same_view_rad: float = 0.35) -> None:
-        self.sonars = list(sonars)
-        self.memory_s = memory_s
-        self.max_range_m = max_range_m
-        self.clear_margin_m = clear_margin_m
-        self.hold_within_m = hold_within_m
-        self.confirm_m = confirm_m
-        # A second echo confirms a point only when heard from a sensor pose this different
-        # from the one that put it there: the same view again says nothing new about where
-        # on its arc the obstacle is.
-        self.new_view_m = new_view_m
-        self.new_view_rad = new_view_rad
-        self.forget_beyond_m = 4.0
-        self._cos_same_view = math.cos(same_view_rad)
-        self.reset()
-        # The age clock runs only while the chair moves: a parked chair keeps what it
-        # heard (an obstacle next to it does not vanish because the chair waited).
-        self._clock_s = 0.0
-
-    def __len__(self) -> int:
-        return len(self._points)
-
-    @property
-    def confirmed(self) -> np.ndarray:
-        """Which points (in the order of `points_body`) two views agree on."""
-        return self._confirmed.copy()
-
-    def reset(self) -> None:
-        self._points = np.zeros((0, 2))
-        self._times = np.zeros(0)
-        self._confirmed = np.zeros(0, dtype=bool)
-        self._origins = np.zeros((0, 3))  # the sensor's pose (odometry frame) that heard each point
-        self._source = np.zeros(0, dtype=np.int64)  # the index of the sensor that heard it
-        self._last: tuple[float, tuple[float, float, float]] | None = None
-
-    def _age_clock(self, t_s: float, pose: Sequence[float]) -> float:
-        """Seconds of motion so far: time passes for the memory only in cycles the chair moved."""
-        here = (float(pose[0]), float(pose[1]), float(pose[2]))
-        if self._last is not None:
-            t0, p0 = self._last
-            moved = math.hypot(here[0] - p0[0], here[1] - p0[1]) > MOVED_M or abs(
-                math.remainder(here[2] - p0[2], math.tau)) > MOVED_RAD
-            if moved:
-                self._clock_s += max(t_s - t0, 0.0)
-        self._last = (t_s, here)
-        return self._clock_s
-
-    @staticmethod
-    def _to_world(pose: Sequence[float], body: np.ndarray) -> np.ndarray:
-        x, y, th = pose
-        c, s = math.cos(th), math.sin(th)
-        return np.stack([x + c * body[:, 0] - s * body[:, 1], y + s * body[:, 0] + c * body[:, 1]], axis=-1)
+class EchoMemory(governor.EchoMemory):
+    """The echo memory as it was: one sensor after the other."""
 
     @staticmethod
     def _to_body(pose: Sequence[float], world: np.ndarray) -> np.ndarray:
@@ -375,16 +248,6 @@ class EchoMemory:
         c, s = math.cos(th), math.sin(th)
         dx, dy = world[:, 0] - x, world[:, 1] - y
         return np.stack([c * dx + s * dy, -s * dx + c * dy], axis=-1)
-
-    def _keep(self, mask: np.ndarray) -> None:
-        self._points, self._times = self._points[mask], self._times[mask]
-        self._confirmed, self._origins = self._confirmed[mask], self._origins[mask]
-        self._source = self._source[mask]
-
-    def _sensor_pose(self, pose: Sequence[float], mount: SonarMount) -> tuple[float, float, float]:
-        x, y, th = (float(v) for v in pose)
-        c, s = math.cos(th), math.sin(th)
-        return (x + c * mount.x - s * mount.y, y + s * mount.x + c * mount.y, th + mount.theta)
 
     def update(self, t_s: float, pose: Sequence[float], ranges_m: Sequence[float | None],
                explained: Sequence[bool] | None = None, mounts: Sequence[SonarMount] | None = None) -> None:
@@ -455,12 +318,6 @@ class EchoMemory:
             keep_idx = (len(flat) - 1 - last)[order]
             self._keep(keep_idx)
             self._confirmed = any_confirmed[order]
-
-    def points_body(self, pose: Sequence[float]) -> np.ndarray:
-        """The remembered points in the body frame at `pose`."""
-        if not len(self._points) or not all(math.isfinite(v) for v in pose):
-            return np.zeros((0, 2))
-        return self._to_body(pose, self._points)
 
     def sector_ranges(self, pose: Sequence[float], sectors: Sequence[int], front_half_angle_rad: float = 0.35,
                       ) -> list[float | None]:

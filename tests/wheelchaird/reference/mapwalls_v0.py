@@ -11,15 +11,13 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from wheelchaird import mapwalls
 from wheelchaird.governor import SonarMount
-from wheelchaird.mapwalls import sample_walls, to_body
+from wheelchaird.mapwalls import to_body
 
 
-class MapWalls:
-    """The map's sampled wall points, and the two questions the cycle asks of them."""
-
-    def __init__(self, segments: np.ndarray, step_m: float = 0.02) -> None:
-        self.points = sample_walls(segments, step_m)
+class MapWalls(mapwalls.MapWalls):
+    """Every wall point tested; one sensor after the other."""
 
     def near(self, pose: Sequence[float], radius_m: float = 2.0) -> np.ndarray:
         """The wall points within `radius_m` of the pose, in its body frame."""
@@ -28,15 +26,6 @@ class MapWalls:
             return np.zeros((0, 2))
         near = np.hypot(pts[:, 0] - pose[0], pts[:, 1] - pose[1]) < radius_m
         return to_body(pose, pts[near])
-
-    def explains(self, body_walls: np.ndarray, sonars: Sequence[SonarMount],
-                 ranges_m: Sequence[float | None], tolerance_m: float, widen_rad: float = 0.1) -> list[bool]:
-        """For each reading: whether the nearest mapped point inside its beam (`body_walls`,
-        the output of `near`) lies within `tolerance_m` of the range read, in the beam as
-        mounted or in the beam widened by `widen_rad` (a jamb at the beam's edge falls just
-        outside it at an estimated pose a few centimetres off). Nearest, in both: an
-        obstacle standing nearer than the map's surface is never explained by it."""
-        return self.explains_at(body_walls, sonars, ranges_m, tolerance_m, widen_rad)[0]
 
     def explains_at(self, body_walls: np.ndarray, sonars: Sequence[SonarMount], ranges_m: Sequence[float | None],
                     tolerance_m: float, widen_rad: float = 0.1) -> tuple[list[bool], np.ndarray]:
