@@ -171,6 +171,9 @@ def main(argv: list[str] | None = None) -> int:
                 p50[name] = float(np.percentile(ms, 50))
                 print(f"  {name:9s} {stats(ms)}   ({found}/{len(calls)} found a route)")
             print(f"  ratio previous / new (p50): {p50['previous'] / p50['new']:.1f}x")
+            if "p50 < 3 ms" in target:
+                verdict = "met" if p50["new"] < 3.0 else f"MISSED ({p50['new'] / 3.0:.1f} x the target)"
+                print(f"  target p50 < 3 ms: {verdict}")
 
         new.plan(START, GOAL)  # the goal's field, as the first plan of a goto computes it
         case("plan, field kept (same goal, no new echoes)", [(s, GOAL, None) for s in starts], ", target p50 < 3 ms")
@@ -180,7 +183,7 @@ def main(argv: list[str] | None = None) -> int:
             centre = np.array(START) + t * (np.array(GOAL) - np.array(START)) + rng.normal(0.0, 0.5, 2)
             clusters.append(centre + rng.normal(0.0, 0.15, (int(rng.integers(5, 40)), 2)))
         case("plan, new echoes every plan (a new cost grid)",
-             [(starts[k], GOAL, clusters[k]) for k in range(args.plans)], "")
+             [(starts[k], GOAL, clusters[k]) for k in range(args.plans)], ", target p50 < 3 ms")
         ring = np.array([[GOAL[0] + 0.8 * np.cos(a), GOAL[1] + 0.8 * np.sin(a)] for a in np.linspace(0, 2 * np.pi, 80)])
         gap = ring[np.abs(np.arctan2(ring[:, 1] - GOAL[1], ring[:, 0] - GOAL[0]) + np.pi / 2) > 0.6]
         n = min(args.plans, 50)
