@@ -22,6 +22,7 @@ Figures, not asserts.
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import os
 import subprocess
 import sys
@@ -109,28 +110,14 @@ class Recorder:
 
 
 def record(scenario: Path, method: str) -> tuple[list[tuple[str, str, tuple[Any, ...], Any]], int]:
-    """The calls of one lock-step run of `scenario` into its emulator, and how many cycles it ran."""
-    from wheelchaird import emulate
-    from wheelchaird.config import DEFAULT_CONFIG, load_config
-
-    config = load_config(DEFAULT_CONFIG)
-    config = config.model_copy(update={"localisation": config.localisation.model_copy(update={"method": method})})
-    run = emulate.EmulatedRun(config, scenario, fast=True, telemetry=None)
-    cycles = 0
-    original = run.daemon.run_cycle
-
-    def counted() -> Any:
-        nonlocal cycles
-        cycles += 1
-        return original()
-
-    run.daemon.run_cycle = counted  # type: ignore[method-assign]
-    with Recorder() as recorder:
-        try:
-            run.begin()
-            run.run()
-        finally:
-            run.finish()
+    """The calls of one lock-step run of `scenario` into its emulator (bench_lockstep's run, telemetry
+    and all), and how many cycles it ran."""
+    spec = importlib.util.spec_from_file_location("bench_lockstep", Path(__file__).with_name("bench_lockstep.py"))
+    assert spec is not None and spec.loader is not None
+    lockstep = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(lockstep)
+    with tempfile.TemporaryDirectory(prefix="bench-emulator-") as tmp, Recorder() as recorder:
+        cycles = lockstep.one_run(scenario, Path(tmp), method)[2]
     return recorder.log, cycles
 
 

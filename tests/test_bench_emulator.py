@@ -2,24 +2,13 @@
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-
-
-def _bench():  # type: ignore[no-untyped-def]
-    spec = importlib.util.spec_from_file_location("bench_emulator", ROOT / "benchmarks" / "bench_emulator.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+from tests.benchmark_module import ROOT, load_benchmark
 
 
 def test_a_recorded_run_replays_identically_and_a_changed_answer_is_caught() -> None:
-    bench = _bench()
+    bench = load_benchmark("bench_emulator")
     scenario = ROOT / "config" / "scenarios" / "bench-straight.toml"
     log, cycles = bench.record(scenario, "pf")
     assert cycles > 5
