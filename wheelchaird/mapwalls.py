@@ -21,8 +21,10 @@ import numpy as np
 
 from wheelchaird.governor import SonarMount
 
-# Consecutive wall points `MapWalls.near` accepts or skips together.
+# Consecutive wall points `MapWalls.near` accepts or skips together, and how far the chair may
+# move before the runs it gathered are gathered again (m; about two cycles at full speed).
 CHUNK = 16
+SPARE_M = 0.5
 
 
 def sample_walls(segments: np.ndarray, step_m: float) -> np.ndarray:
@@ -50,9 +52,10 @@ class MapWalls:
     """The map's sampled wall points, and the two questions the cycle asks of them.
 
     `near` looks only at the runs of `CHUNK` consecutive points whose bounding
-    circle (centre, radius: computed once per map) comes within the radius: the
-    others cannot hold a point that near. The points it returns, and their order,
-    are those of testing every point.
+    circle (centre, radius: computed once per map) comes within the radius (plus
+    `SPARE_M`, so the same runs serve the next cycles): the others cannot hold a
+    point that near. The points it returns, and their order, are those of
+    testing every point.
     """
 
     def __init__(self, segments: np.ndarray, step_m: float = 0.02) -> None:
@@ -65,16 +68,31 @@ class MapWalls:
         self._centres = (lo + hi) / 2.0
         self._radii = np.nanmax(np.hypot(self._runs[:, :, 0] - self._centres[:, None, 0],
                                          self._runs[:, :, 1] - self._centres[:, None, 1]), axis=1)
+        self._kept: tuple[float, float, float, np.ndarray] | None = None
 
     def near(self, pose: Sequence[float], radius_m: float = 2.0) -> np.ndarray:
         """The wall points within `radius_m` of the pose, in its body frame."""
         if not len(self.points):
             return np.zeros((0, 2))
-        # a point within radius_m lies in a run whose circle comes within radius_m (+ 1 um for the rounding)
-        runs = np.hypot(self._centres[:, 0] - pose[0], self._centres[:, 1] - pose[1]) < radius_m + self._radii + 1e-6
-        pts = self._runs[np.flatnonzero(runs)].reshape(-1, 2)
-        near = np.hypot(pts[:, 0] - pose[0], pts[:, 1] - pose[1]) < radius_m
+        x, y = float(pose[0]), float(pose[1])
+        pts = self._around(x, y, radius_m)
+        near = np.hypot(pts[:, 0] - x, pts[:, 1] - y) < radius_m
         return to_body(pose, pts[near])
+
+    def _around(self, x: float, y: float, radius_m: float) -> np.ndarray:
+        """The runs (in map order) that may hold a point within `radius_m` of (x, y): those within
+        radius_m + SPARE_M of where they were last gathered, while (x, y) is within SPARE_M of it
+        (less 1 um: a point within radius_m of (x, y) is then within radius_m + SPARE_M of there),
+        else gathered anew round (x, y). A run holds a point that near only if its bounding circle
+        comes within that distance (+ 1 um for the rounding)."""
+        kept = self._kept
+        if kept is not None and kept[2] == radius_m and math.hypot(x - kept[0], y - kept[1]) < SPARE_M - 1e-6:
+            return kept[3]
+        reach = radius_m + SPARE_M
+        runs = np.hypot(self._centres[:, 0] - x, self._centres[:, 1] - y) < reach + self._radii + 1e-6
+        pts = self._runs[np.flatnonzero(runs)].reshape(-1, 2)
+        self._kept = (x, y, radius_m, pts)
+        return pts
 
     def explains(self, body_walls: np.ndarray, sonars: Sequence[SonarMount],
                  ranges_m: Sequence[float | None], tolerance_m: float, widen_rad: float = 0.1) -> list[bool]:

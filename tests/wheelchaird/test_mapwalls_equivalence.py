@@ -85,3 +85,16 @@ def test_the_hall_test_explains_some_readings_and_not_others() -> None:
     ok = HALL_WALLS.explains(body, SONARS, [_in_beam(body, m) for m in SONARS], 0.1)
     assert len(body) > 50 and any(ok) and not all(ok)
     assert not any(HALL_WALLS.explains(body, SONARS, [0.05] * 6, 0.01))
+
+
+@settings(max_examples=200, deadline=None)
+@given(pose, st.lists(st.tuples(st.floats(-0.3, 0.3), st.floats(-0.3, 0.3), st.floats(-0.5, 0.5)), min_size=1,
+                      max_size=30), st.sampled_from([2.0, 2.5]))
+def test_a_drive_through_the_hall(start: tuple[float, float, float], steps: list[tuple[float, float, float]],
+                                  radius: float) -> None:
+    # cycle after cycle a few centimetres on: the runs gathered round an earlier pose serve the next ones
+    walls = MapWalls(HALL, 0.02)
+    x, y, th = start
+    for dx, dy, dth in [(0.0, 0.0, 0.0), *steps]:
+        x, y, th = x + dx, y + dy, th + dth
+        assert _bits(walls.near((x, y, th), radius)) == _bits(HALL_REF.near((x, y, th), radius))
