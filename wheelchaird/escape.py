@@ -7,8 +7,16 @@ obstacle, `Escape.apply` tries, in order: a slow turn on the spot towards
 the route's bearing (the side is chosen once per parked episode), a slow
 straight creep forward (the motion the beams cover best), the other turn,
 a slow reversal and two reversing curves. The motion that got through last
-time is tried first, so the chair does not dither between two turns that
-each get a little way. Each goes through the same `Governor.apply` as a
+time is tried first; once the chair has turned back the other way
+`TURN_BACKS` times in one parked episode, the turn back comes last, after
+the reversals: so the chair does not dither for good between two turns that
+each get a little way (boxed between two points ahead, each turn got a few
+degrees, slowed, before a corner met one, and the turn back undid it: the
+24 h soak's seed 1 stood seven hours so, a reversal free all along). A
+wiggle or two still comes first: near a goal by a wall it is what gets the
+chair there (backing out at the first turn back lost five held-out door runs,
+at the third one of them).
+Each goes through the same `Governor.apply` as a
 forward command; the first it lets through (possibly slowed) is sent, and
 if it refuses them all the chair stays stopped. Only while the estimate is
 sure: the walls the governor checks the chair's blind sides against are
@@ -30,6 +38,10 @@ log = structlog.get_logger(__name__)
 # Refused cycles in a row before the escape, and its wheel speed (m/s).
 ESCAPE_AFTER = 3
 ESCAPE_SPEED_M_S = 0.1
+# The move (index in `Escape._moves`) that undoes each turn: the turn the other way; and how many
+# times in one parked episode the escape may turn back the other way before that turn comes last.
+_UNDOES = {0: 2, 2: 0}
+TURN_BACKS = 10
 
 
 class Escape:
@@ -44,6 +56,7 @@ class Escape:
         self.refused_cycles = 0
         self._side = 0.0
         self._pick: int | None = None
+        self._turn_backs = 0  # this episode's turns sent right after the opposite turn
 
     def _moves(self) -> list[tuple[float, float]]:
         v, side = self.speed_m_s, self._side
@@ -64,6 +77,7 @@ class Escape:
             self.refused_cycles = 0
             self._side = 0.0
             self._pick = None
+            self._turn_backs = 0
             return result, False
         self.refused_cycles += 1
         if self.refused_cycles < self.after or not self.enabled or not sure:
@@ -75,11 +89,16 @@ class Escape:
         if self._pick is not None:
             order.remove(self._pick)
             order.insert(0, self._pick)
+            undo = _UNDOES.get(self._pick)
+            if undo is not None and self._turn_backs >= TURN_BACKS:
+                order.remove(undo)  # turned to and fro enough: the turn back only when nothing else gets through
+                order.append(undo)
         for pick in order:
             left, right = moves[pick]
             self.governor.reset(*moving)
             tried = self.governor.apply(left, right, ranges, points, explained, fired)
             if not tried.stopped:
+                self._turn_backs += int(self._pick is not None and _UNDOES.get(self._pick) == pick)
                 self._pick = pick
                 log.info("escape", left_m_s=tried.left_m_s, right_m_s=tried.right_m_s,
                          after_cycles=self.refused_cycles)
