@@ -17,7 +17,7 @@ from wheelchaird.chairconfig import load_chair
 from wheelchaird.config import load_config
 from wheelchaird.localisation import LocalisationSettings, make_estimator
 from wheelchaird.localisation.base import Calibration
-from wheelchaird.localisation.beam import Z_STEP_M, BeamModel, BeamTable
+from wheelchaird.localisation.beam import BeamModel
 from wheelchaird.localisation.calibration import FILE_NAME, load_calibration, save_calibration
 from wheelchaird.localisation.motion import SL, SR, ST, TH, X, Y, sample_motion
 from wheelchaird.localisation.pf import MIN_EXPLAINED, ParticleFilter, kld_count, low_variance_indices
@@ -135,28 +135,6 @@ def test_the_mixture_peaks_at_the_maps_range_and_never_kills_a_particle_for_one_
     assert lost.log_p[2] > lost.log_p[0] == lost.log_p[1] and lost.echoes == 0
 
 
-def test_the_filters_table_holds_the_mixture_raised_to_its_power_for_every_reading_and_range() -> None:
-    params = PfParams()
-    ranges = np.array([3.0, 2.0, 3.0])  # two sensors share a table, one has its own
-    table = BeamTable(params, ranges, cap_mm=3000)
-    model = BeamModel(params, ranges)
-    rng = np.random.default_rng(10)
-    columns = np.append(rng.integers(0, 3001, (3, 200)), np.full((3, 1), 3001), axis=1).astype(np.uint16)  # + none
-    expected = np.where(columns == 3001, np.inf, 0.001 * columns)
-    for z in ([1.5, 0.6, math.nan], [0.03, 1.999, 2.87], [math.nan] * 3, [Z_STEP_M * 123, 2.4, 3.3]):
-        log_p, near = table.weigh(table.offsets(np.array(z)), columns)
-        want = model.evaluate(np.array(z), expected)
-        assert np.array_equal(near, want.explained) or np.mean(near != want.explained) < 0.02
-        on_step = all(not math.isfinite(v) or abs(v / Z_STEP_M - round(v / Z_STEP_M)) < 1e-9 for v in z)
-        if on_step:  # a reading on the table's step: the same arithmetic
-            assert log_p == pytest.approx(params.likelihood_power * want.log_p, rel=1e-12, abs=1e-12)
-        else:  # rounded to the step: 5 mm at most, against a 0.1 m sigma
-            assert np.max(np.abs(log_p - params.likelihood_power * want.log_p)) < 0.1
-    # a reading past the table (the longest range + 0.5 m) is read as its last row, never out of the table
-    far = table.weigh(table.offsets(np.array([9.0, 9.0, 9.0])), columns)[0]
-    assert np.all(np.isfinite(far)) and np.array_equal(far, table.weigh(table.offsets(np.array([3.5] * 3)), columns)[0])
-
-
 # -- resampling --------------------------------------------------------------------------------
 
 
@@ -238,11 +216,11 @@ def test_one_sweep_reads_what_each_sensor_alone_would_and_off_the_grid_is_silent
     c, sn = np.cos(th), np.sin(th)
     for i, (mx, my, mt) in enumerate(mounts):
         alone = room_table.expected(x + mx * c - my * sn, y + mx * sn + my * c, th + mt)
-        assert np.array_equal(room_table.metres(heard[i]), alone)
+        assert np.array_equal(heard[i], alone)
     assert np.array_equal(free, room_table.is_free(x, y))
     on = (x > 0.05) & (x < 5.95) & (y > 0.05) & (y < 3.95) & ~((x > 3.55) & (x < 4.45) & (y > 2.55) & (y < 3.15))
     assert np.all(free[on]) and not np.any(free[3:][(x[3:] < -0.2) | (y[3:] < -0.2)])
-    assert not np.any(free[:3]) and np.all(heard[:, :3] == room_table.no_echo_column)  # NaN or huge: off the grid, silent
+    assert not np.any(free[:3]) and np.all(np.isinf(heard[:, :3]))  # NaN or huge: off the grid, silent
     far = np.full(4, 50.0)
     assert np.all(np.isinf(room_table.expected(far, far, np.array([0.0, 1.0, 2.0, 3.0]))))
 

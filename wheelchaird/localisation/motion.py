@@ -45,10 +45,9 @@ def sample_motion(particles: np.ndarray, v_left_m_s: float, v_right_m_s: float, 
     heading *= ds
     particles[:, Y] += heading
     dth += particles[:, TH]
-    turns = np.multiply(dth, 1.0 / (2.0 * np.pi))
-    np.rint(turns, out=turns)
-    turns *= 2.0 * np.pi
-    dth -= turns  # wrapped into [-pi, pi]
+    dth += np.pi
+    np.remainder(dth, 2.0 * np.pi, out=dth)
+    dth -= np.pi
     particles[:, TH] = dth
     travel = 0.5 * (abs(base_l) + abs(base_r))
     if travel > 0.0 and params.scale_walk_sd > 0.0:

@@ -2,10 +2,9 @@
 
 Each particle is (x, y, theta, s_left, s_right, s_track): a pose and its own
 odometry calibration (`motion.py`). A sweep weighs every particle by the beam
-model (`beam.py`, tabulated once as `BeamTable`) against the ranges a
-precomputed table of the map predicts for each sensor's cone (`raytable.py`),
-so an update is two table lookups per particle and sensor and a few array
-operations, whatever the map. The cloud is resampled by the
+model (`beam.py`) against the ranges a precomputed table of the map predicts
+for each sensor's cone (`raytable.py`), so an update is table lookups and a
+few array operations, whatever the map. The cloud is resampled by the
 low-variance sampler when its effective sample size falls below
 `resample_ess` of its size, to as many particles as KLD-sampling asks for
 (between `min_particles` and `max_particles`), and a few particles are
@@ -43,7 +42,7 @@ import structlog
 
 from wheelchaird.chairconfig import ChairConfig
 from wheelchaird.localisation.base import Calibration, Estimator
-from wheelchaird.localisation.beam import BeamTable
+from wheelchaird.localisation.beam import BeamModel
 from wheelchaird.localisation.calibration import CONVERGED_SD
 from wheelchaird.localisation.motion import SL, SR, ST, TH, X, Y, sample_motion
 from wheelchaird.localisation.pf_settings import PfParams
@@ -121,7 +120,7 @@ class ParticleFilter(Estimator):
             polygons = [np.asarray(p.points, dtype=float) for p in building.polygons]
             table = RayTable.load_or_build(building.segments(), polygons, geometry, cache_dir)
         self.table = table
-        self.beam = BeamTable(params, max_range, table.cap_mm)
+        self.beam = BeamModel(params, max_range)
         self.rng = np.random.default_rng(params.seed)
         self._prior = calibration
         self._watch: deque[tuple[int, float]] = deque(maxlen=WINDOW)  # (echoes, explained by weight)
@@ -223,40 +222,38 @@ class ParticleFilter(Estimator):
         self._moved_m = self._turned_rad = 0.0
         s = len(self.mounts)
         z = np.full(s, np.nan)  # a sensor the sweep lacks is one that heard nothing
-        echoes = 0
         for i, r in enumerate(list(ranges_m)[:s]):
             if r is not None and math.isfinite(float(r)):
                 z[i] = float(r)
-                echoes += 1
         p = self._particles
-        columns, free = self.table.sweep(p[:, X], p[:, Y], p[:, TH], self.mounts)
-        log_p, explained = self.beam.weigh(self.beam.offsets(z), columns)  # the likelihood power is in the table
+        expected, free = self.table.sweep(p[:, X], p[:, Y], p[:, TH], self.mounts)
+        lik = self.beam.evaluate(z, expected)
+        log_p = lik.log_p
+        log_p *= self.params.likelihood_power
+        if not math.isfinite(float(log_p.sum())):  # any NaN or inf in the cloud (never, or nearly)
+            # never NaN: a particle the arithmetic cannot judge is an unlikely one, not a poisoned cloud
+            log_p = np.nan_to_num(log_p, nan=OFF_MAP_LOG, neginf=OFF_MAP_LOG)
         log_p = np.where(free, log_p, log_p + OFF_MAP_LOG)
-        # Bayes: each weight times its likelihood (scaled by the best, so the largest factor is 1). Their
-        # sum is the evidence of this sweep under the cloud (per sensor, geometric: the recovery averages).
+        # The evidence of this sweep under the cloud (per sensor, geometric): for the recovery averages.
         top = float(log_p.max())
-        likelihood = np.subtract(log_p, top)
-        np.exp(likelihood, out=likelihood)
-        w = np.multiply(self._weights, likelihood, out=likelihood)
-        evidence = float(w.sum())
-        if evidence > 1e-300:
-            w /= evidence
-        else:  # every likely particle had all but no weight: renormalise in logs
-            w = np.log(np.maximum(self._weights, 1e-300)) + log_p
-            w -= w.max()
-            np.exp(w, out=w)
-            w /= w.sum()
+        evidence = float(np.dot(self._weights, np.exp(log_p - top)))
         per_sensor = math.exp((top + math.log(max(evidence, 1e-300))) / max(s, 1))
+        log_w = np.maximum(self._weights, 1e-300)
+        np.log(log_w, out=log_w)
+        log_w += log_p
+        log_w -= log_w.max()
+        w = np.exp(log_w, out=log_w)
+        w /= w.sum()
         self._weights = w
         self._changed()
-        self._watch.append((echoes, float(np.dot(w, explained))))
+        self._watch.append((lik.echoes, float(np.dot(w, lik.explained))))
         if self._w_slow is None or self._w_fast is None:
             self._w_slow = self._w_fast = per_sensor
         else:
             self._w_slow += self.params.alpha_slow * (per_sensor - self._w_slow)
             self._w_fast += self.params.alpha_fast * (per_sensor - self._w_fast)
         self.updates += 1
-        ess = 1.0 / float(np.dot(w, w))
+        ess = 1.0 / float(np.sum(w ** 2))
         if ess < self.params.resample_ess * len(w):
             self._resample()
 
@@ -274,7 +271,7 @@ class ParticleFilter(Estimator):
         """The weighted covariance of the cloud about `pose`, floored by the map table's resolution."""
         if self._cov is None:
             d = self._particles[:, :3] - self.pose
-            d[:, 2] -= (2.0 * np.pi) * np.rint(d[:, 2] / (2.0 * np.pi))  # the heading's difference, wrapped
+            d[:, 2] = (d[:, 2] + np.pi) % (2.0 * np.pi) - np.pi
             cov = (d * self._weights[:, None]).T @ d
             cov += self._quantisation
             self._cov = 0.5 * (cov + cov.T)
@@ -346,13 +343,12 @@ class ParticleFilter(Estimator):
         first = np.full(len(bins), m)  # where each bin is first drawn (m: never)
         np.minimum.at(first, drawn, np.arange(m))
         first.sort()
-        first = first[first < m]
-        # A prefix of s draws has seen j bins for s in (first[j-1], first[j]]; it is enough when s reaches
-        # what KLD asks for j bins: the smallest such s of each run of prefixes, then the first run that has one.
-        need = np.maximum(kld_count(np.arange(1, len(first) + 1), p.kld_error), p.min_particles)
-        candidate = np.maximum(first + 1, need)
-        fits = candidate <= np.append(first[1:], m)
-        n = int(candidate[np.argmax(fits)]) if fits.any() else m
+        sizes = np.arange(1, m + 1)
+        bins_seen = np.searchsorted(first, sizes, side="left")
+        # the count each number of bins asks for, once per number rather than once per prefix
+        need = np.maximum(kld_count(np.arange(len(bins) + 1), p.kld_error), p.min_particles)
+        enough = sizes >= need[bins_seen]
+        n = int(sizes[np.argmax(enough)]) if enough.any() else m
         fresh = cloud[low_variance_indices(weights, n, rng)]
         recover = 0
         if self._w_slow and self._w_fast is not None and p.max_recovery_share > 0.0:

@@ -8,9 +8,7 @@ wall ends (the "edge points") echo from any direction when nothing lies
 between them and the cell. For each of `BINS` bearings the cone of the
 filter's configured half-angle then hears the nearest of those echoes: the
 nearest echoing ray inside it, or the nearest visible edge point inside it.
-An update of the filter is then a table lookup per particle and sensor
-(`sweep`: every sensor of every particle, and whether its axle is free, in
-one pass; off the grid reads a border that hears nothing and is not free).
+An update of the filter is then a table lookup per particle and sensor.
 
 The table depends on the map's surfaces, the beam's half-angle and specular
 cut-off, the cell size and the range cap; `key()` hashes all of them, and
@@ -105,29 +103,19 @@ class RayTable:
         self.ny, self.nx = free.shape
         # The lookups read a copy of the grid with one border cell all round that hears nothing and is
         # not free: a point off the grid is clipped onto the border, which answers "off the grid"
-        # without a mask of its own. In it a range is a column: its millimetres, or `no_echo_column`
-        # (the cap's millimetres + 1) for none, so a table indexed by range (`beam.BeamTable`) is as
-        # wide as the cap, not 65536.
-        self.cap_mm = int(round(geometry.max_range_m * 1000.0))
-        self.no_echo_column = self.cap_mm + 1
+        # without a mask of its own. `ranges_mm` and `free` are views of the inside.
         self._wide = self.nx + 2
-        padded = np.full((self.ny + 2, self._wide, BINS), self.no_echo_column, dtype=np.uint16)
-        padded[1:-1, 1:-1] = np.minimum(ranges_mm, self.no_echo_column)  # NO_ECHO (and anything past the cap)
+        padded = np.full((self.ny + 2, self._wide, BINS), NO_ECHO, dtype=np.uint16)
+        padded[1:-1, 1:-1] = ranges_mm
         free_padded = np.zeros((self.ny + 2, self._wide), dtype=bool)
         free_padded[1:-1, 1:-1] = free
-        self._inside = padded[1:-1, 1:-1]
+        self.ranges_mm = padded[1:-1, 1:-1]  # (ny, nx, BINS) uint16
         self.free = free_padded[1:-1, 1:-1]  # (ny, nx) bool: inside the map's outline and outside every known polygon
         self._flat = padded.reshape(-1)
         self._free_flat = free_padded.reshape(-1)
-        # a column -> metres (no echo: inf)
-        self._metres = np.arange(self.no_echo_column + 1, dtype=np.float64) * 0.001
-        self._metres[self.no_echo_column] = np.inf
-
-    @property
-    def ranges_mm(self) -> np.ndarray:
-        """(ny, nx, BINS) uint16: the range each cell's cone hears in each bearing bin, NO_ECHO for none."""
-        inside = self._inside
-        return np.where(inside == self.no_echo_column, NO_ECHO, inside).astype(np.uint16)
+        # millimetres -> metres, NO_ECHO -> inf: one gather instead of a conversion and a mask
+        self._metres = np.arange(int(NO_ECHO) + 1, dtype=np.float64) * 0.001
+        self._metres[NO_ECHO] = np.inf
 
     # -- lookups (vectorised over particles x sensors) --------------------------------------------
     def _padded_cell(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -151,17 +139,12 @@ class RayTable:
     def expected(self, x: np.ndarray, y: np.ndarray, heading: np.ndarray) -> np.ndarray:
         """Range (m) a cone at (x, y) pointing along `heading` hears; inf for no echo or off the grid."""
         x, y, heading = np.broadcast_arrays(*(np.asarray(v, dtype=np.float64) for v in (x, y, heading)))
-        return self.metres(self._columns(self._padded_cell(x, y), heading))
-
-    def metres(self, columns: np.ndarray) -> np.ndarray:
-        """The range (m) of range columns (`sweep`'s): inf for no echo."""
-        return self._metres[columns]
+        return self._heard(self._padded_cell(x, y), heading)
 
     def sweep(self, x: np.ndarray, y: np.ndarray, theta: np.ndarray,
               mounts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """For poses (N,) and sensor mounts (S, 3) in the chair's frame: the range column each sensor's cone
-        hears (S, N: a row a sensor; millimetres, or `no_echo_column`) and whether each axle is free (N,),
-        in one pass over the grid.
+        """For poses (N,) and sensor mounts (S, 3) in the chair's frame: the range each sensor's cone hears
+        (S, N: a row a sensor; inf for none) and whether each axle is free (N,), in one pass over the grid.
 
         Sensor-major, so every operation runs along the particles (a few hundred), not along six sensors."""
         n, s = len(x), len(mounts)
@@ -185,10 +168,10 @@ class RayTable:
         flat = self._padded_cell(sx, sy)
         free = self._free_flat[flat[s].astype(np.intp)]
         np.add(theta, mounts[:, 2:3], out=term)
-        return self._columns(flat[:s], term), free
+        return self._heard(flat[:s], term), free
 
-    def _columns(self, flat: np.ndarray, heading: np.ndarray) -> np.ndarray:
-        """Range columns heard from bordered-grid cells `flat` (float indices) along `heading`."""
+    def _heard(self, flat: np.ndarray, heading: np.ndarray) -> np.ndarray:
+        """Metres heard from bordered-grid cells `flat` (float indices) along `heading`."""
         b = np.divide(heading, BIN_STEP_RAD)
         np.rint(b, out=b)
         bins = b.astype(np.intp)  # (a NaN heading belongs to a NaN position, which is on the border anyway)
@@ -196,7 +179,7 @@ class RayTable:
         index = flat.astype(np.intp)
         index *= BINS
         index += bins
-        return self._flat[index]
+        return self._metres[self._flat[index]]
 
     def is_free(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Whether each point is a place the chair's axle can be (on the map, outside known furniture)."""
@@ -353,7 +336,7 @@ class RayTable:
             path.parent.mkdir(parents=True, exist_ok=True)
             fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
             with os.fdopen(fd, "wb") as f:
-                np.savez(f, ranges_mm=self.ranges_mm, free=self.free, x0=self.x0, y0=self.y0)  # as built: NO_ECHO
+                np.savez(f, ranges_mm=self.ranges_mm, free=self.free, x0=self.x0, y0=self.y0)
                 f.flush()
                 os.fsync(f.fileno())  # a power cut leaves the old file or the new one, never half of it
             os.replace(tmp, path)
