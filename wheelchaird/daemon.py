@@ -654,6 +654,8 @@ class Daemon:
         governed = st.run("govern", self._stage_govern, decided, wish, sensed, loc, seen, plan)
         sent = st.run("actuate", self._stage_actuate, polled, decided, governed)
         latency_ms = (self.clock.now() - t_start) * 1000.0 if sent is not None else None
+        if latency_ms is not None:  # the next command's ramp starts about as late after its poll
+            self.governor.command_delay_s = latency_ms / 1000.0
         rec = st.run("record", self._stage_record, k, t_start, loc, st.compute_ms, sent, latency_ms, governed)
         rec.stage_ms = dict(st.ms)
         if self.notifier is not None and not sensed.faults and not loc.faults and not sensed.degraded \

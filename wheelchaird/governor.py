@@ -294,6 +294,9 @@ class Governor:
         self.sonars = list(sonars)
         self.region = SweptRegion(footprint, track_m, settings.stop_distance_m, settings.lateral_margin_m)
         self.previous = (0.0, 0.0)
+        # Seconds from the poll the checks are placed by until the command reaches the board (the
+        # daemon sets the cycle's measured latency): the wheels go on at `previous` meanwhile.
+        self.command_delay_s = 0.0
         # An echo farther than this from its sensor cannot reach the swept region.
         self._relevant_m = self.travel_m(settings.max_wheel_speed_m_s, settings.max_wheel_speed_m_s) + footprint.length + footprint.width
 
@@ -310,7 +313,9 @@ class Governor:
     def ramp_trajectory(self, command: tuple[float, float]) -> np.ndarray:
         """Poses (M x 3, body frame now) the chair really goes through: the wheels ramp at the
         acceleration limit from the previous command (where the board's ramp has taken them by
-        now) towards `command` for one period, then brake to a stop."""
+        now) towards `command` for one period, then brake to a stop; before that, for
+        `command_delay_s` (in whole 50 ms steps), they hold the previous command: the command
+        reaches the board that much after the poll the points are placed by."""
         s = self.settings
         a_step = s.max_accel_m_s2 * _RAMP_DT_S
         track = self.region.track_m
@@ -320,6 +325,18 @@ class Governor:
         vl, vr = self.previous
         x = y = th = 0.0
         xs, ys, ths = [0.0], [0.0], [0.0]
+        if vl != 0.0 or vr != 0.0:
+            # the command is still on its way: the wheels hold the previous one
+            for _ in range(self._delay_steps()):
+                v = (vl + vr) / 2.0
+                w = (vr - vl) / track
+                mid = th + 0.5 * w * dt
+                x += v * dt * cos(mid)
+                y += v * dt * sin(mid)
+                th += w * dt
+                xs.append(x)
+                ys.append(y)
+                ths.append(th)
         t = 0.0
         for _ in range(_RAMP_MAX_STEPS):
             # the target: the command for one period, then rest; each wheel moves towards it by
@@ -351,20 +368,29 @@ class Governor:
             t += dt
         return np.array([xs, ys, ths]).T
 
+    def _delay_steps(self) -> int:
+        """`command_delay_s` in whole ramp steps, rounded up (the latency varies a little from cycle
+        to cycle), at most a period's; 0 for anything not a positive number."""
+        delay = self.command_delay_s
+        if not delay > 0.0:  # NaN too
+            return 0
+        return math.ceil(min(delay, self.settings.period_s) / _RAMP_DT_S)
+
     def _ramp_reach_m(self, command: tuple[float, float]) -> float:
         """How far from where it is now the axle's middle can get along `ramp_trajectory` (with a
         positive acceleration limit): no wheel is faster than the fastest of the ramp's start and
         its command, for the steps of one period (one more for the rounding of the time) and of
         braking from that speed (one more, and one for the rounding of the speed), at most 80
         (and the rounding of the sum of the steps' travel: far below 1e-9 of it). NaN when a speed
-        is NaN: then no pose of the ramp is a number either."""
+        is NaN: then no pose of the ramp is a number either. The steps holding the previous
+        command while it is on its way come on top."""
         s = self.settings
         fastest = max(abs(self.previous[0]), abs(self.previous[1]), abs(command[0]), abs(command[1]))
         a_step = s.max_accel_m_s2 * _RAMP_DT_S
         steps = _RAMP_MAX_STEPS
         if math.isfinite(fastest) and math.isfinite(s.period_s) and a_step > 0.0:
             steps = min(steps, math.ceil(s.period_s / _RAMP_DT_S) + 1 + math.ceil(fastest / a_step) + 2)
-        return fastest * _RAMP_DT_S * steps * (1.0 + 1e-9)
+        return fastest * _RAMP_DT_S * (steps + self._delay_steps()) * (1.0 + 1e-9)
 
     def ramp_contact(self, command: tuple[float, float], points: np.ndarray) -> bool:
         """Whether the footprint (widened by the margin) meets any point along `ramp_trajectory`."""
