@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from firmware_protocol.registers import Mode
 from wheelchaird.config import DEFAULT_CONFIG, DaemonConfig, load_config
 from wheelchaird.daemon import CycleRecord
 from wheelchaird.emulate import EmulatedRun
@@ -85,6 +86,15 @@ def cycles(run: EmulatedRun, n: int) -> list[CycleRecord]:
         records.append(daemon.run_cycle())
         daemon.timer.advance(daemon.clock.now())
     return records
+
+
+def assert_board_stopped(run: EmulatedRun, settle_s: float = 2.0) -> None:
+    """The CB405 holds MODE = STOP and zero setpoints, and `settle_s` later its wheels are at rest."""
+    cb405 = run.emulator.cb405
+    assert cb405.mode == Mode.STOP
+    assert (cb405.holding("CMD_LEFT"), cb405.holding("CMD_RIGHT")) == (0, 0)
+    run.emulator.advance_to(run.emulator.now() + settle_s)
+    assert cb405.wheel_output() == (0.0, 0.0)
 
 
 def moved_m(a: tuple[float, float, float], b: tuple[float, float, float]) -> float:

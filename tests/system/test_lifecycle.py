@@ -13,7 +13,7 @@ import pytest
 
 from firmware_protocol.registers import Mode
 from sim_hw.emulator import Emulator
-from tests.system.harness import ROOT, bench_scenario, config_file, cycles, start
+from tests.system.harness import ROOT, assert_board_stopped, bench_scenario, config_file, cycles, start
 from wheelchaird import cli
 
 
@@ -25,11 +25,8 @@ def test_shutdown_leaves_the_cb405_stopped_with_zero_setpoints(tmp_path: Path) -
         assert cb405.mode == Mode.AUTO and cb405.holding("CMD_LEFT") > 100
         run.daemon.request_shutdown("SIGTERM")
         run.daemon.shutdown()
-        assert cb405.mode == Mode.STOP
-        assert (cb405.holding("CMD_LEFT"), cb405.holding("CMD_RIGHT")) == (0, 0)
         assert not run.daemon.cb405.link.is_open and not run.daemon.pic.link.is_open
-        run.emulator.advance_to(run.emulator.now() + 2.0)
-        assert cb405.wheel_output() == (0.0, 0.0)
+        assert_board_stopped(run)
     finally:
         run.finish()
 

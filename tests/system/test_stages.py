@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from tests.system.harness import bench_scenario, cycles, start
+from tests.system.harness import assert_board_stopped, bench_scenario, cycles, start
 from wheelchaird.stages import COMPUTE_STAGES, STAGES
 from wheelchaird.telemetry import TelemetryWriter
 
@@ -41,12 +41,10 @@ def test_a_stage_that_raises_zeroes_the_wheels_puts_the_board_in_stop_and_faults
         run.daemon._stage_plan = lambda *a: 1 / 0  # type: ignore[method-assign]  # a bug in one stage
         [rec] = cycles(run, 1)
         assert rec.mode == "fault" and "ZeroDivisionError" in (rec.reason or "")
-        assert cb405.mode == Mode.STOP
-        assert (cb405.holding("CMD_LEFT"), cb405.holding("CMD_RIGHT")) == (0, 0)
+        assert cb405.mode == Mode.STOP and (cb405.holding("CMD_LEFT"), cb405.holding("CMD_RIGHT")) == (0, 0)
         run.daemon._stage_plan = plan  # type: ignore[method-assign]  # the bug gone: nothing resumes by itself
         later = cycles(run, 4)
-        assert all(r.mode == "fault" for r in later) and cb405.mode == Mode.STOP
-        run.emulator.advance_to(run.emulator.now() + 3.0)
-        assert cb405.wheel_output() == (0.0, 0.0)
+        assert all(r.mode == "fault" for r in later)
+        assert_board_stopped(run, settle_s=3.0)
     finally:
         run.finish()
