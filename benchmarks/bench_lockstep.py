@@ -25,7 +25,8 @@ The stage times are each stage's compute time as the daemon records it
 
 `--against REV` first runs this benchmark as it is at git revision REV, from
 a temporary worktree of REV (its own code and its own copy of this file,
---no-profile), on the same scenarios and methods, and prints the ratio of
+--no-profile), on the same scenarios and methods (a REV older than --method
+runs its default localiser, compared with each method here), and prints the ratio of
 cycles per wall and CPU second, this tree over REV: a speed-up measured in
 the same run on the same machine.
 Figures, not asserts.
