@@ -57,7 +57,6 @@ from wheelchaird.governor import (
 )
 from wheelchaird.link import BoardLink, LinkError, transact_all
 from wheelchaird.localisation import Estimator, make_estimator
-from wheelchaird.localisation.base import Calibration
 from wheelchaird.localisation.calibration import save_calibration
 from wheelchaird.localisation.odometry import Odometry
 from wheelchaird.mapfile import load_map
@@ -233,7 +232,6 @@ class Daemon:
         self.last_wheel = [0.0, 0.0]
         self.last_cmd = (0.0, 0.0)
         self.last_record: CycleRecord | None = None
-        self._calib_of: tuple[CycleRecord | None, Calibration | None] = (None, None)
         self.commands_sent = 0
         self._requests: queue.Queue[Request] = queue.Queue()
         self._wake = threading.Event()
@@ -440,6 +438,7 @@ class Daemon:
         if self.router is not None:
             self.router.reset()
         self.gather.reset()
+        self.escape.reset()
         self.pose_known = True
         log.info("pose_set", x=x, y=y, theta=theta, sd_xy_m=sd_xy_m, sd_theta_rad=sd_theta_rad)
         return {"ok": True, "pose": [x, y, theta]}
@@ -536,6 +535,7 @@ class Daemon:
     def _leave_driving(self) -> None:
         self.governor.reset()
         self.gather.reset()  # a resume starts a new episode: no turn carried over from before the stop
+        self.escape.reset()
         self._board_stop()
 
     # ------------------------------------------------------------------ the cycle
@@ -625,6 +625,7 @@ class Daemon:
             self.modes.fail(f"cycle raised {type(exc).__name__}: {exc}")
             self.governor.reset()
             self.gather.reset()
+            self.escape.reset()
             try:
                 self._board_stop()  # zero, then MODE = STOP: the board as in every other non-driving mode
             except Exception:  # the link's own errors are logged inside; anything else must not stop the loop
@@ -846,7 +847,7 @@ class Daemon:
         unsure = loc.pose is not None and not loc.sure and not self.localiser.suspect
         dt_s = sensed.step.dt_s if sensed.step is not None else 0.0
         result, _ = self.gather.apply(result, unsure and not escaped, self.last_wheel, dt_s, sensed.ranges, points,
-                                      plan.seek_phi_rad, seen.explained, sensed.fired)
+                                      plan.seek_phi_rad, seen.explained, sensed.fired, moving)
         if result.reason is not None and result.reason.startswith("non-finite"):
             decision = self.modes.fail(result.reason)  # a NaN anywhere: zero and fault
             log.warning("fault", reason=result.reason)
@@ -907,7 +908,6 @@ class Daemon:
             goal=None if goal is None else [goal[0], goal[1]], compute_ms=compute_ms, latency_ms=None,
             calib=None if calib is None or not self.pose_known else calib.as_dict(),
         )
-        self._calib_of = (record, calib)  # the same estimate for this record's status snapshot
         return record
 
     def _publish(self, record: CycleRecord | None) -> None:
@@ -924,11 +924,7 @@ class Daemon:
         snap["boards"] = boards
         snap["localisation"] = "suspect" if self._was_suspect else ("sure" if self._sure_now else "unsure")
         snap["method"] = self.localiser.method
-        # the calibration the record was made with (a pure function of the estimate, which has not
-        # changed since), else the estimator's now
-        made, calib = self._calib_of
-        if made is not record or record is None:
-            calib = self.localiser.calibration
+        calib = self.localiser.calibration  # the estimator's now (cached by it; a reset shows at once)
         if calib is not None:
             snap["calibration"] = {**_fields(calib), "state": getattr(self.localiser, "calibration_state", "estimated")}
         if self.timer is not None:

@@ -58,6 +58,13 @@ class Escape:
         self._pick: int | None = None
         self._turn_backs = 0  # this episode's turns sent right after the opposite turn
 
+    def reset(self) -> None:
+        """A new episode: the wish got through, a person re-posed the chair, or it left driving."""
+        self.refused_cycles = 0
+        self._side = 0.0
+        self._pick = None
+        self._turn_backs = 0
+
     def _moves(self) -> list[tuple[float, float]]:
         v, side = self.speed_m_s, self._side
         return [(-side * v, side * v), (0.5 * v, 0.5 * v), (side * v, -side * v), (-v, -v),
@@ -74,10 +81,7 @@ class Escape:
         the real motion instead (two door runs collided reversing an escape turn judged from rest)."""
         refused = result.stopped and result.reason is not None and result.reason.startswith("obstacle")
         if not refused:
-            self.refused_cycles = 0
-            self._side = 0.0
-            self._pick = None
-            self._turn_backs = 0
+            self.reset()
             return result, False
         self.refused_cycles += 1
         if self.refused_cycles < self.after or not self.enabled or not sure:

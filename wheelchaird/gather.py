@@ -69,8 +69,12 @@ class GatherTurn:
     def apply(self, result: GovernorResult, unsure: bool, wheel_m_s: Sequence[float], dt_s: float,
               ranges: Sequence[float | None], points: np.ndarray, phi: float,
               explained: Sequence[bool] | None = None,
-              fired: Sequence[SonarMount] | None = None) -> tuple[GovernorResult, bool]:
-        """The command to send instead of the governor's `result` (and whether it is a gather turn)."""
+              fired: Sequence[SonarMount] | None = None,
+              moving: tuple[float, float] = (0.0, 0.0)) -> tuple[GovernorResult, bool]:
+        """The command to send instead of the governor's `result` (and whether it is a gather turn).
+
+        `moving`: the command the wheels are ramping to (the last one the governor passed, zero
+        after a refusal); a still chair's turn is judged from it when it is not zero, as the escape's."""
         last_sent, self._last_sent = self._last_sent, None
         if not unsure:
             self.reset()
@@ -88,9 +92,14 @@ class GatherTurn:
             self._side = 1.0 if phi >= 0.0 else -1.0  # towards the goal first: the way it will go
         v = self.speed_m_s
         # the ramp starts where the wheels are: the refusal above assumed rest (Governor._zero)
-        moving = last_sent if last_sent is not None else (float(wheel_m_s[0]), float(wheel_m_s[1]))
+        if last_sent is not None:
+            start = last_sent
+        elif moving != (0.0, 0.0):
+            start = moving  # the board still ramps to the command passed last cycle
+        else:
+            start = (float(wheel_m_s[0]), float(wheel_m_s[1]))
         for side in (self._side, -self._side):
-            self.governor.reset(*moving)
+            self.governor.reset(*start)
             tried = self.governor.apply(-side * v, side * v, ranges, points, explained, fired)
             if not tried.stopped:
                 self._side = side

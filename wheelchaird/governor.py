@@ -310,7 +310,7 @@ class Governor:
         self.previous = (0.0, 0.0)
         return GovernorResult(0.0, 0.0, reason, stopped=True)
 
-    def ramp_trajectory(self, command: tuple[float, float]) -> np.ndarray:
+    def ramp_trajectory(self, command: tuple[float, float], hold_steps: int | None = None) -> np.ndarray:
         """Poses (M x 3, body frame now) the chair really goes through: the wheels ramp at the
         acceleration limit from the previous command (where the board's ramp has taken them by
         now) towards `command` for one period, then brake to a stop; before that, for
@@ -327,7 +327,7 @@ class Governor:
         xs, ys, ths = [0.0], [0.0], [0.0]
         if vl != 0.0 or vr != 0.0:
             # the command is still on its way: the wheels hold the previous one
-            for _ in range(self._delay_steps()):
+            for _ in range(self._delay_steps() if hold_steps is None else hold_steps):
                 v = (vl + vr) / 2.0
                 w = (vr - vl) / track
                 mid = th + 0.5 * w * dt
@@ -393,7 +393,8 @@ class Governor:
         return fastest * _RAMP_DT_S * (steps + self._delay_steps()) * (1.0 + 1e-9)
 
     def ramp_contact(self, command: tuple[float, float], points: np.ndarray) -> bool:
-        """Whether the footprint (widened by the margin) meets any point along `ramp_trajectory`."""
+        """Whether the footprint (widened by the margin) meets any point along `ramp_trajectory`,
+        or, while the chair moves with a command delay, along the ramp without the delay too."""
         if not len(points):
             return False
         fp = self.region.footprint
@@ -405,7 +406,17 @@ class Governor:
             bound = self._ramp_reach_m(command) + reach + _REACH_SLACK_M
             if not ((np.abs(points[:, 0]) <= bound) & (np.abs(points[:, 1]) <= bound)).any():
                 return False
-        poses = self.ramp_trajectory(command)
+        ramps = [self.ramp_trajectory(command)]
+        if self._delay_steps() and self.previous != (0.0, 0.0):
+            # the delay is the last cycle's measure: the command may reach the board sooner, so the
+            # ramp without it must be clear too
+            ramps.append(self.ramp_trajectory(command, hold_steps=0))
+        return any(self._ramp_meets(poses, points, reach) for poses in ramps)
+
+    def _ramp_meets(self, poses: np.ndarray, points: np.ndarray, reach: float) -> bool:
+        """Whether the footprint (widened by the margin) meets any point along `poses` (M x 3)."""
+        fp = self.region.footprint
+        widest = self.settings.lateral_margin_m
         track = _Path(poses[:, 0], poses[:, 1], np.cos(poses[:, 2]), np.sin(poses[:, 2]))
         near = track.near_path(points, reach)
         if not near.any():

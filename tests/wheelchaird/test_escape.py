@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from wheelchaird.escape import TURN_BACKS, Escape
+from wheelchaird.escape import ESCAPE_AFTER, TURN_BACKS, Escape
 from tests.wheelchaird.governor_spy import ramp_starts
 from wheelchaird.governor import Footprint, Governor, GovernorResult, GovernorSettings, SonarMount
 
@@ -132,3 +132,13 @@ def test_a_chair_boxed_between_its_two_turns_backs_out_instead_of_turning_to_and
     assert sum(a * b < 0 for a, b in zip(turn, turn[1:])) == TURN_BACKS, turn
     assert any(l < 0 and r < 0 for l, r, *_ in moves[:16])
     assert min(x for *_, x, _, _ in moves) < -0.05
+
+
+def test_a_reset_starts_a_new_episode_so_a_resume_waits_its_three_refused_cycles() -> None:
+    esc = _escape()
+    none = np.zeros((0, 2))
+    for _ in range(ESCAPE_AFTER):
+        _, escaped = esc.apply(REFUSED, FAR, none, 0.5, sure=True)
+    assert escaped
+    esc.reset()  # the daemon does so on leaving driving, on a re-pose and after a cycle error
+    assert esc.apply(REFUSED, FAR, none, 0.5, sure=True) == (REFUSED, False)

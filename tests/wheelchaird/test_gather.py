@@ -111,3 +111,20 @@ def test_a_non_finite_command_is_never_turned_into_a_gather_turn() -> None:
     nan = GovernorResult(0.0, 0.0, "non-finite command", stopped=True)
     for _ in range(GATHER_AFTER + 3):
         assert g.apply(nan, True, STILL, 1.0, FAR, NONE, 0.3) == (nan, False)
+
+
+def test_a_still_reading_chair_whose_board_still_ramps_to_a_command_is_judged_from_that_command() -> None:
+    """The encoders read still, but the command passed last cycle is what the board ramps to."""
+    governor = Governor(GovernorSettings(), FOOTPRINT, 0.56, SONARS)
+    g = GatherTurn(governor, 0.56)
+    for _ in range(GATHER_AFTER - 1):
+        g.apply(STOPPED, True, STILL, 1.0, FAR, NONE, 0.3)
+    seen = ramp_starts(governor)
+    g.apply(STOPPED, True, STILL, 1.0, FAR, NONE, 0.3, moving=(0.01, 0.01))
+    assert seen and seen[0] == (0.01, 0.01)
+    seen.clear()
+    g.reset()
+    for _ in range(GATHER_AFTER - 1):
+        g.apply(STOPPED, True, STILL, 1.0, FAR, NONE, 0.3)
+    g.apply(STOPPED, True, (0.004, 0.003), 1.0, FAR, NONE, 0.3)  # nothing passed last cycle: the wheels
+    assert seen and seen[0] == (0.004, 0.003)

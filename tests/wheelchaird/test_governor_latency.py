@@ -89,3 +89,19 @@ def test_no_delay_is_held_from_rest_nor_for_a_delay_that_is_not_a_number() -> No
         assert np.array_equal(_governor(bad).ramp_trajectory(TURN), _governor(0.0).ramp_trajectory(TURN))
     # an absurd delay holds the previous command for a period at most
     assert np.array_equal(_governor(math.inf).ramp_trajectory(TURN), _governor(1.0).ramp_trajectory(TURN))
+
+
+def test_with_a_delay_the_ramp_without_it_must_be_clear_too() -> None:
+    """The delay is the last cycle's measure: a point only the undelayed ramp meets is refused."""
+    governor = Governor(GovernorSettings(), FOOTPRINT, TRACK, SONARS)
+    governor.command_delay_s = 0.2
+    governor.previous = (0.2, 0.2)  # driving straight on; the command is a hard left turn
+    command = (-0.2, 0.2)
+    delayed = governor.ramp_trajectory(command)
+    undelayed = governor.ramp_trajectory(command, hold_steps=0)
+    reach = math.hypot(FOOTPRINT.front_x + 0.1, FOOTPRINT.width / 2.0 + 0.1)
+    grid = np.array([(x, y) for x in np.arange(-1.0, 1.6, 0.02) for y in np.arange(-1.2, 1.2, 0.02)])
+    only_undelayed = [p for p in grid if governor._ramp_meets(undelayed, p[None, :], reach)
+                      and not governor._ramp_meets(delayed, p[None, :], reach)]
+    assert only_undelayed  # the two ramps do differ here
+    assert all(governor.ramp_contact(command, p[None, :]) for p in only_undelayed[:: max(1, len(only_undelayed) // 25)])
