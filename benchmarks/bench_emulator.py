@@ -192,7 +192,9 @@ def against(rev: str, args: argparse.Namespace) -> float | None:
         finally:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tree)], check=False)
     print(f"--- {rev}, from a worktree of it:")
-    print(out.stdout.rstrip() or out.stderr.rstrip()[-2000:])
+    print(out.stdout.rstrip())
+    if out.returncode:  # a revision this benchmark cannot drive: say so, with its error
+        print(f"--- {rev} failed (exit {out.returncode}):\n{out.stderr.rstrip()[-2000:]}")
     for line in out.stdout.splitlines():
         if "emulator and its ports" in line:
             return float(line.split("emulator and its ports ")[1].split(" ms")[0])

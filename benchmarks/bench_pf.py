@@ -1,6 +1,6 @@
-"""Benchmark the particle filter: one predict, one update (six rangers), one resample, for several cloud sizes.
+"""Benchmark the particle filter: one predict, one update (six rangers), one resample, for several cloud sizes (or, with --cycle-only, a cycle's filter work with the shipped parameters).
 
-Run: .venv/bin/python benchmarks/bench_pf.py [--cycles N]
+Run: .venv/bin/python benchmarks/bench_pf.py [--cycles N] [--repeat N] [--cycle-only]
 
 On the bedroom map and on the paper's Fig. 12 hall (cluttered-hall, 19.5 x
 20 m, 65 segments), the filter is driven along a path with the ranges the

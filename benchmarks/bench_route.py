@@ -16,7 +16,8 @@ inputs:
   now): N start points on free cells of the hall, one goal;
 - plan, new echoes: each plan with a different cluster of remembered echo
   points near the straight line (a new cost grid every time: the new
-  planner searches its field again);
+  planner runs its A* round the changes on the map's field, or keeps the
+  route where the echoes cannot change it);
 - unreachable: a goal fenced in by echoes, against the same goal with a
   gap in the fence (reachable);
 - the daemon's re-plans: every plan the route follower made in one

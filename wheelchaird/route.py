@@ -17,9 +17,11 @@ control" through intermediate target points. This module gives them:
   than that to a wall at the start); a cell within half a cell diagonal of
   a surface is never entered (a zero-thickness wall between two cell
   centres passes that close to one of them);
-- the cheapest way is read from a goal-rooted cost-to-go field (scipy's
-  compiled Dijkstra, once per goal and per cost grid: `route_field`), so a
-  plan from wherever the chair stands is no search;
+- the cheapest way is read from a goal-rooted cost-to-go field on the map's
+  costs (scipy's compiled Dijkstra, once per goal: `route_field`), so a plan
+  from wherever the chair stands is no search; round remembered echoes it is
+  an A* with that field as its heuristic in a window round the changes,
+  falling back to a bounded whole-grid search (`CostFields.toward`);
 - string pulling: from each kept point, the farthest path point reached by
   a straight line whose every cell has at least the clearance of the
   cells the grid path used there, so the polyline does not cut corners;

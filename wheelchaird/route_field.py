@@ -64,7 +64,7 @@ class Field:
 
 
 class CostFields:
-    """The reversed grid graph of an (ny, nx) grid; `field(factor, goal)` with a small cache."""
+    """The reversed grid graph of an (ny, nx) grid; `field(key, goal, factor_of)` with a small cache."""
 
     def __init__(self, nx: int, ny: int, keep: int = 4) -> None:
         self.nx, self.ny = nx, ny
@@ -133,7 +133,7 @@ class CostFields:
                margin: int = 10) -> list[int] | None:
         """The cheapest way from `start` to the static field's goal on the cost factors `factor`
         (ny, nx), which are nowhere below the factors `static` was computed on and differ from them
-        only at the flat cells `changed` (None: there is none).
+        only at the flat cells `changed`.
 
         First an A* with the map's exact cost to go h = `static.cost` as its heuristic, run as
         scipy's Dijkstra from the start over the reduced costs w(u -> v) - h(u) + h(v) (never

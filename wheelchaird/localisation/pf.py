@@ -268,7 +268,7 @@ class ParticleFilter(Estimator):
 
     @property
     def cov(self) -> np.ndarray:
-        """The weighted covariance of the cloud about `pose`, floored by the map table's resolution."""
+        """The weighted covariance of the cloud about `pose`, plus the map table's quantisation variance."""
         if self._cov is None:
             d = self._particles[:, :3] - self.pose
             d[:, 2] = (d[:, 2] + np.pi) % (2.0 * np.pi) - np.pi
