@@ -1,0 +1,95 @@
+"""How far off the estimate places the chair's corners: the gap between the governor's map-wall margin and the estimate.
+
+    .venv/bin/wheelchair-eval run config/scenarios/doors/*.toml --first-seed 5000 --seeds 5 --out /tmp/ev
+    .venv/bin/python benchmarks/corner_error.py /tmp/ev/telemetry [--margin 0.05]
+
+The governor checks the chair's blind sides and corners against the map's
+walls placed by the estimate, widened by a fixed margin
+(`governor.lateral_margin_m`, 5 cm). Where the estimate puts a corner
+further from its true place than that margin, the map's walls alone do not
+keep that corner clear: the live beams and the remembered echoes must.
+This reads evaluation telemetry (each cycle's `pose`, `cov` and the
+emulator's `truth`), and prints, per scenario family (the file name before
+`-seed`, grouped as doors / drift / paper / other), the distribution of the
+worst corner's displacement (estimated corner to true corner, in metres),
+the share of cycles over the margin, and that displacement over the
+estimate's own figure sd_xy + reach * sd_theta (how far the covariance
+under-states the error). Figures to read, not asserts.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+
+def corners_of(footprint: dict) -> np.ndarray:
+    """The four corners (x forward, y left) of a telemetry start record's footprint, axle frame."""
+    back = -float(footprint["axle_to_back"])
+    front = back + float(footprint["length"])
+    half = float(footprint["width"]) / 2.0
+    return np.array([[front, half], [front, -half], [back, half], [back, -half]])
+
+
+def placed(pose: np.ndarray, corners: np.ndarray) -> np.ndarray:
+    """The corners in the world frame for a pose (x, y, theta)."""
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    return pose[:2] + corners @ np.array([[c, s], [-s, c]])
+
+
+def family(name: str) -> str:
+    stem = name.split("-seed")[0]
+    for prefix, label in (("door", "doors"), ("drift", "drift"), ("paper", "paper")):
+        if stem.startswith(prefix):
+            return label
+    return "other"
+
+
+def read(folder: Path) -> dict[str, list[tuple[float, float]]]:
+    """Per family: (worst corner displacement, sd_xy + reach * sd_theta) of every cycle with a truth."""
+    out: dict[str, list[tuple[float, float]]] = defaultdict(list)
+    for path in sorted(folder.glob("*.jsonl")):
+        corners = None
+        with path.open() as fh:
+            for line in fh:
+                rec = json.loads(line)
+                if rec.get("type") == "start":
+                    corners = corners_of(rec["footprint"])
+                    reach = float(np.hypot(corners[:, 0], corners[:, 1]).max())
+                if rec.get("type") != "cycle" or "truth" not in rec or corners is None or rec.get("cov") is None:
+                    continue
+                pose, truth, cov = np.array(rec["pose"]), np.array(rec["truth"]), np.array(rec["cov"])
+                if not (np.all(np.isfinite(pose)) and np.all(np.isfinite(cov))):
+                    continue
+                err = float(np.linalg.norm(placed(pose, corners) - placed(truth, corners), axis=1).max())
+                own = math.sqrt(max(cov[0][0], cov[1][1], 0.0)) + reach * math.sqrt(max(cov[2][2], 0.0))
+                out[family(path.name)].append((err, own))
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("telemetry", type=Path, help="a folder of telemetry .jsonl files (wheelchair-eval's OUT/telemetry)")
+    parser.add_argument("--margin", type=float, default=0.05, help="the governor's map-wall margin, m (default 0.05)")
+    args = parser.parse_args()
+    data = read(args.telemetry)
+    if not data:
+        raise SystemExit(f"corner_error: no cycle with pose, cov and truth in {args.telemetry}")
+    print(f"worst corner displacement, estimate to truth (m); margin {args.margin:.3f} m")
+    print(f"{'family':8} {'cycles':>7} {'p50':>7} {'p90':>7} {'p99':>7} {'max':>7} {'>margin':>8} {'>2x':>6}  err/own p50  p99")
+    for name in sorted(data):
+        arr = np.array(data[name])
+        err, own = arr[:, 0], arr[:, 1]
+        ratio = err / np.maximum(own, 1e-9)
+        p = np.percentile(err, [50, 90, 99, 100])
+        print(f"{name:8} {len(err):7d} {p[0]:7.3f} {p[1]:7.3f} {p[2]:7.3f} {p[3]:7.3f} {np.mean(err > args.margin):8.1%}"
+              f" {np.mean(err > 2 * args.margin):6.1%}  {np.percentile(ratio, 50):11.2f} {np.percentile(ratio, 99):4.2f}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,39 @@
+"""benchmarks/corner_error.py: the corner displacement it reports is the geometry's, read from real telemetry lines."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tests.benchmark_module import load_benchmark
+
+FOOTPRINT = {"length": 1.1, "width": 0.65, "axle_to_back": 0.3}
+
+
+def _write(path: Path, pose: list[float], truth: list[float]) -> None:
+    start = {"type": "start", "footprint": FOOTPRINT}
+    cov = [[1e-4, 0.0, 0.0], [0.0, 1e-4, 0.0], [0.0, 0.0, 1e-4]]
+    cycle = {"type": "cycle", "k": 0, "pose": pose, "truth": truth, "cov": cov}
+    path.write_text(json.dumps(start) + "\n" + json.dumps(cycle) + "\n")
+
+
+def test_a_shift_moves_every_corner_by_the_shift(tmp_path: Path) -> None:
+    bench = load_benchmark("corner_error")
+    _write(tmp_path / "door090-x-seed1.jsonl", [1.03, 2.04, 0.7], [1.0, 2.0, 0.7])
+    (err, own), = bench.read(tmp_path)["doors"]
+    assert err == pytest.approx(0.05)
+    assert own == pytest.approx(0.01 + math.hypot(0.8, 0.325) * 0.01)
+
+
+def test_a_heading_error_moves_the_front_corners_most(tmp_path: Path) -> None:
+    bench = load_benchmark("corner_error")
+    _write(tmp_path / "drift-a-seed1.jsonl", [0.0, 0.0, 0.1], [0.0, 0.0, 0.0])
+    (err, _), = bench.read(tmp_path)["drift"]
+    reach = math.hypot(0.8, 0.325)  # the front corner, 0.8 m ahead of the axle
+    assert err == pytest.approx(2 * reach * math.sin(0.05))
+    corners = bench.corners_of(FOOTPRINT)
+    assert np.allclose(bench.placed(np.array([0.0, 0.0, math.pi / 2]), corners)[0], [-0.325, 0.8])
