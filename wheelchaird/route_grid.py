@@ -15,7 +15,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 __all__ = ["ClearanceGrid", "finite_points", "points_in_polygon", "segment_distance"]
 
@@ -115,9 +114,37 @@ class ClearanceGrid:
         x0, x1, y0, y1 = self.window(pts.min(axis=0) - reach, pts.max(axis=0) + reach)
         if x0 >= x1 or y0 >= y1:
             return clear
-        gx, gy = np.meshgrid(self.xs[x0:x1], self.ys[y0:y1])
-        # the nearest echo of every cell in the points' reach (a k-d tree: compiled, no loop)
-        d, _ = cKDTree(pts).query(np.column_stack([gx.ravel(), gy.ravel()]), distance_upper_bound=reach)
+        d2 = self._nearest_sq(pts, reach, (x0, x1, y0, y1))
+        within = d2 < reach * reach  # as a k-d tree's query with that distance bound
         block = clear[y0:y1, x0:x1]
-        np.minimum(block, np.maximum(d.reshape(block.shape) - radius_m, 0.0), out=block)
+        block[within] = np.minimum(block[within], np.maximum(np.sqrt(d2[within]) - radius_m, 0.0))
         return clear
+
+    def _nearest_sq(self, pts: np.ndarray, reach: float, win: tuple[int, int, int, int]) -> np.ndarray:
+        """The squared distance from each cell centre of the window (x0, x1, y0, y1) to the nearest
+        point within `reach` of it (inf, or at least `reach` squared, where there is none).
+
+        Each point stamps the square of cells round it that holds every cell within reach: the
+        differences of the cell centres' coordinates and the point's, squared and added (x, then
+        y), exactly as a k-d tree's Euclidean query computes them; the least per cell is kept (its
+        square root is the least distance). A point whose square misses the window is left out, so
+        the work is bounded by the window however far apart the points are."""
+        x0, x1, y0, y1 = win
+        c = self.cell_m
+        k = int(math.ceil(reach / c + 0.5))  # a cell within reach is within k cells of the point's nearest
+        side = np.arange(2 * k + 1)
+        ix = np.rint((pts[:, 0] - self.origin[0]) / c).astype(np.int64) - k
+        iy = np.rint((pts[:, 1] - self.origin[1]) / c).astype(np.int64) - k
+        keep = (ix + 2 * k >= x0) & (ix < x1) & (iy + 2 * k >= y0) & (iy < y1)
+        pts, ix, iy = pts[keep], ix[keep], iy[keep]
+        pad = 2 * k + 1  # the stamps of the kept points lie within the window and this much round it
+        wx, wy = x1 - x0 + 2 * pad, y1 - y0 + 2 * pad
+        # a centre's coordinate as the grid's own (`xs`, `ys`): origin + cell * index
+        dx = (self.origin[0] + c * (ix[:, None] + side)) - pts[:, 0:1]
+        dy = (self.origin[1] + c * (iy[:, None] + side)) - pts[:, 1:2]
+        d2 = (dx * dx)[:, None, :] + (dy * dy)[:, :, None]
+        flat = ((iy - (y0 - pad))[:, None, None] + side[None, :, None]) * wx + (
+            (ix - (x0 - pad))[:, None, None] + side[None, None, :])
+        near = np.full(wx * wy, np.inf)
+        np.minimum.at(near, flat.ravel(), d2.ravel())
+        return near.reshape(wy, wx)[pad:pad + y1 - y0, pad:pad + x1 - x0]
