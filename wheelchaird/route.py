@@ -121,6 +121,11 @@ class Route:
     def __post_init__(self) -> None:
         seg = np.hypot(*np.diff(self.points, axis=0).T) if len(self.points) > 1 else np.zeros(0)
         self.lengths = np.concatenate([[0.0], np.cumsum(seg)])
+        # the legs as `_project` reads them, once a route (it is asked several times a cycle)
+        self._a = self.points[:-1]
+        self._ab = self.points[1:] - self._a
+        self._den = np.maximum((self._ab * self._ab).sum(axis=1), 1e-12)
+        self._projected: dict[bytes, tuple[float, float]] = {}  # point -> `_project`: the same point, the same answer
         self.gate_s = [self._project(g.point)[0] for g in self.gates]
 
     @property
@@ -141,17 +146,26 @@ class Route:
         return float(self.lengths[-1])
 
     def _project(self, xy: np.ndarray) -> tuple[float, float]:
-        """(arc length of the nearest route point, distance to it)."""
+        """(arc length of the nearest route point, distance to it); the last few points' answers
+        are kept (a cycle asks for the chair's point three times, and for each door's middle)."""
+        xy = np.asarray(xy, dtype=float)
+        key = xy.tobytes()
+        hit = self._projected.get(key)
+        if hit is not None:
+            return hit
         if len(self.points) == 1:
-            return 0.0, float(np.hypot(*(xy - self.points[0])))
-        a, b = self.points[:-1], self.points[1:]
-        ab = b - a
-        den = np.maximum((ab * ab).sum(axis=1), 1e-12)
-        t = np.clip(((xy - a) * ab).sum(axis=1) / den, 0.0, 1.0)
-        foot = a + t[:, None] * ab
-        d = np.hypot(*(xy - foot).T)
-        i = int(np.argmin(d))
-        return float(self.lengths[i] + t[i] * math.sqrt(den[i])), float(d[i])
+            out = 0.0, float(np.hypot(*(xy - self.points[0])))
+        else:
+            a, ab, den = self._a, self._ab, self._den
+            t = np.clip(((xy - a) * ab).sum(axis=1) / den, 0.0, 1.0)
+            foot = a + t[:, None] * ab
+            d = np.hypot(*(xy - foot).T)
+            i = int(np.argmin(d))
+            out = float(self.lengths[i] + t[i] * math.sqrt(den[i])), float(d[i])
+        if len(self._projected) >= 16:
+            self._projected.clear()
+        self._projected[key] = out
+        return out
 
     def at(self, s_m: float) -> np.ndarray:
         """The route point at arc length s (clamped to the ends)."""
@@ -189,6 +203,8 @@ class RoutePlanner:
         self._static_factor: np.ndarray | None = None
         self.fields.graph(self._map_factor())  # the map's weighted graph, once: a goal's field is one search
         self._ways: OrderedDict[tuple[int, bytes, int], list[int] | None] = OrderedDict()
+        # string pulling's steps from kept cells: (cells read, their clearance, the step) by (path on, goal)
+        self._pulls: OrderedDict[tuple[bytes, bytes], tuple[np.ndarray, bytes, int]] = OrderedDict()
         self.footprint = footprint
         self.fit = FootprintCheck(footprint, self.grid, seg)
         self.doors = find_doors(seg, footprint.width, s.door_max_m) if s.doors else []
@@ -411,8 +427,10 @@ class RoutePlanner:
             return "fell"
         return "same"
 
-    def _lines_clear(self, p0: np.ndarray, ends: np.ndarray, need: np.ndarray, clear: np.ndarray) -> np.ndarray:
-        """For each end, whether every cell of the straight line from p0 has at least its need."""
+    def _lines_clear(self, p0: np.ndarray, ends: np.ndarray, need: np.ndarray, clear: np.ndarray,
+                     read: list[np.ndarray] | None = None) -> np.ndarray:
+        """For each end, whether every cell of the straight line from p0 has at least its need
+        (the flat cells read are appended to `read`, if given)."""
         step = self.settings.cell_m / 2.0
         lengths = np.hypot(*(ends - p0).T)
         n = np.maximum(np.ceil(lengths / step).astype(int), 1) + 1
@@ -423,16 +441,35 @@ class RoutePlanner:
         c = np.rint((xy - self.origin) / self.settings.cell_m).astype(int)
         cx = np.clip(c[:, 0], 0, self.nx - 1)
         cy = np.clip(c[:, 1], 0, self.ny - 1)
+        if read is not None:
+            read.append(cy * self.nx + cx)
         ok = clear[cy, cx] >= need[line] - 1e-9
         return np.logical_and.reduceat(ok, first)
 
     def _pull_string(self, pts: np.ndarray, ij: np.ndarray, clear: np.ndarray) -> np.ndarray:
-        """Keep a point only where a straight line from the last kept one would lose clearance."""
+        """Keep a point only where a straight line from the last kept one would lose clearance.
+
+        A step from a kept cell (not the start) reads only the path from there on, the goal and
+        the clearance of the cells its lines and that path cross; when all of those are what they
+        were in an earlier plan's step, its answer is that step's (`_pulls`): consecutive re-plans
+        share the route's far part, and the echoes heard near the chair leave its cells alone."""
         need = np.minimum(clear[ij[:, 0], ij[:, 1]], self.settings.prefer_m)
+        flat_clear = clear.ravel()
+        path = ij[:, 0] * self.nx + ij[:, 1]
         kept = [0]
         i = 0
         last = len(pts) - 1
         while i < last:
+            key = None
+            if i > 0:
+                key = (path[i:].tobytes(), pts[-1].tobytes())
+                hit = self._pulls.get(key)
+                if hit is not None and flat_clear[hit[0]].tobytes() == hit[1]:
+                    self._pulls.move_to_end(key)
+                    i += hit[2]
+                    kept.append(i)
+                    continue
+            read: list[np.ndarray] = [path[i:]]
             floor = np.minimum.accumulate(need[i:])  # need[i..j].min() for each j
             # coarse: i+2, i+4, i+8, ... and the end; then every point between the last line
             # that held and the first that did not
@@ -441,17 +478,22 @@ class RoutePlanner:
             best = i + 1
             if coarse:
                 cj = np.asarray(coarse)
-                ok = self._lines_clear(pts[i], pts[cj], floor[cj - i], clear)
+                ok = self._lines_clear(pts[i], pts[cj], floor[cj - i], clear, read)
                 fail = int(np.argmin(ok)) if not ok.all() else len(cj)
                 lo = int(cj[fail - 1]) if fail > 0 else i + 1
                 hi = int(cj[fail]) if fail < len(cj) else None
                 best = lo
                 if hi is not None and hi - lo > 1:
                     fj = np.arange(lo + 1, hi)
-                    fine = self._lines_clear(pts[i], pts[fj], floor[fj - i], clear)
+                    fine = self._lines_clear(pts[i], pts[fj], floor[fj - i], clear, read)
                     held = int(np.argmin(fine)) if not fine.all() else len(fj)
                     if held > 0:
                         best = int(fj[held - 1])
+            if key is not None:
+                cells = np.concatenate(read)
+                self._pulls[key] = (cells, flat_clear[cells].tobytes(), best - i)
+                while len(self._pulls) > 64:
+                    self._pulls.popitem(last=False)
             kept.append(best)
             i = best
         return pts[kept]

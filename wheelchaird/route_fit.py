@@ -14,6 +14,7 @@ exactly against the map's segments and the echo points. Pure computation.
 from __future__ import annotations
 
 import math
+from itertools import accumulate
 
 import numpy as np
 
@@ -49,34 +50,42 @@ class FootprintCheck:
         self.reach_m = float(np.abs(self.body_x).max()) + self.radius + margin_m + grid.cell_m * (1.0 + math.sqrt(2.0))
 
     def poses(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(poses (n, 3) along the route and at its turns, the arc length of each)."""
-        rows: list[np.ndarray] = []
-        arcs: list[np.ndarray] = []
-        s0 = 0.0
-        heading_prev = None
-        for a, b in zip(points[:-1], points[1:]):
-            d = b - a
-            length = float(np.hypot(*d))
-            if length < 1e-9:
-                continue
-            h = math.atan2(d[1], d[0])
-            if heading_prev is not None:
-                turn = float(_wrap(h - heading_prev))
-                k = int(abs(turn) // self.turn_step) + 1
-                f = np.linspace(0.0, 1.0, k + 1)[1:-1]
-                rows.append(np.column_stack([np.full(len(f), a[0]), np.full(len(f), a[1]), heading_prev + f * turn]))
-                arcs.append(np.full(len(f), s0))
-            t = np.arange(0.0, length, self.step_m)
-            rows.append(np.column_stack([a[0] + d[0] * t / length, a[1] + d[1] * t / length, np.full(len(t), h)]))
-            arcs.append(s0 + t)
-            s0 += length
-            heading_prev = h
-        if heading_prev is not None:
-            rows.append(np.array([[points[-1][0], points[-1][1], heading_prev]]))
-            arcs.append(np.array([s0]))
-        if not rows:
+        """(poses (n, 3) along the route and at its turns, the arc length of each).
+
+        Along each leg (legs shorter than 1e-9 m skipped) a pose every `step_m` from its start,
+        with the leg's heading; at the start of each leg after the first, the headings between
+        the last leg's and this one's every `turn_step` at most; the last point with the last
+        heading. All rows are built at once, with the arithmetic a leg's own arrays would use
+        (`np.arange(0, length, step)`, `np.linspace(0, 1, k + 1)`), so the poses are the same floats."""
+        pts = np.asarray(points, dtype=float)
+        d = pts[1:] - pts[:-1]
+        keep = ~(np.hypot(d[:, 0], d[:, 1]) < 1e-9)
+        if not keep.any():
             return np.zeros((0, 3)), np.zeros(0)
-        return np.concatenate(rows), np.concatenate(arcs)
+        a, d = pts[:-1][keep], d[keep]
+        lengths = np.hypot(d[:, 0], d[:, 1])
+        h = np.array([math.atan2(y, x) for x, y in d.tolist()])
+        s0 = np.array(list(accumulate(lengths.tolist(), initial=0.0)))  # each leg's start, summed in order
+        steps = np.array([math.ceil(v / self.step_m) for v in lengths.tolist()], dtype=np.int64)  # len(arange)
+        # leg j's block of rows: k_j - 1 turn rows (j > 0; at a, heading h[j-1] + f * turn, f = i / k
+        # for 0 < i < k), then its steps rows (a + d * t / length, heading h, arc s0 + t, t = i * step_m)
+        turn = np.zeros(len(a))
+        turn[1:] = _wrap(h[1:] - h[:-1])
+        k = np.array([1] + [int(abs(v) // self.turn_step) + 1 for v in turn[1:].tolist()], dtype=np.int64)
+        size = k - 1 + steps
+        row = np.repeat(np.arange(len(a)), size)
+        at = np.arange(int(size.sum())) - np.repeat(np.cumsum(size) - size, size)  # the row's place in its block
+        rk = k[row]
+        turning = at < rk - 1
+        t = (at - (rk - 1)) * self.step_m
+        f = (at + 1) * (1.0 / rk) + 0.0
+        ll, hp = lengths[row], h[np.maximum(row - 1, 0)]
+        ax, ay = a[row, 0], a[row, 1]
+        rows = np.column_stack([np.where(turning, ax, ax + d[row, 0] * t / ll), np.where(turning, ay, ay + d[row, 1] * t / ll),
+                                np.where(turning, hp + f * turn[row], h[row])])
+        arcs = np.where(turning, s0[row], s0[row] + t)
+        end = np.array([[pts[-1][0], pts[-1][1], h[-1]]])
+        return np.concatenate([rows, end]), np.concatenate([arcs, s0[-1:]])
 
     def _bilinear(self, clear: np.ndarray, xy: np.ndarray) -> np.ndarray:
         g = self.grid

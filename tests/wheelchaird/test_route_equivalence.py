@@ -1,17 +1,21 @@
 """The route planner's fast paths give exactly what the plain computations they replace gave.
 
 Equal means equal: the same floats bit for bit. The references are the
-planner's earlier code (a k-d tree query per cell of the echoes' window),
+planner's earlier code (a k-d tree query per cell of the echoes' window, the
+rectangle's poses a leg at a time, a planner built afresh for each plan),
 kept here only to compare against.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
 from wheelchaird.route import RoutePlanner
+from wheelchaird.route_fit import FootprintCheck
 from wheelchaird.route_grid import ClearanceGrid
 
 ROOM = np.array([[0.0, 0.0, 8.0, 0.0], [8.0, 0.0, 8.0, 6.0], [8.0, 6.0, 0.0, 6.0], [0.0, 6.0, 0.0, 0.0],
@@ -54,3 +58,110 @@ def test_echo_clearance_by_stamps_is_the_k_d_trees_bit_for_bit(radius_m: float, 
         want = _with_obstacles_by_tree(grid, pts, radius_m)
         assert got.tobytes() == want.tobytes(), f"case {k}: {np.argwhere(got != want)[:5]}"
         assert grid.clearance.flags.writeable is False
+
+
+def _poses_leg_by_leg(check: FootprintCheck, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The poses as the planner first built them: a leg's arrays at a time."""
+    rows: list[np.ndarray] = []
+    arcs: list[np.ndarray] = []
+    s0 = 0.0
+    heading_prev = None
+    for a, b in zip(points[:-1], points[1:]):
+        d = b - a
+        length = float(np.hypot(*d))
+        if length < 1e-9:
+            continue
+        h = math.atan2(d[1], d[0])
+        if heading_prev is not None:
+            turn = float((np.asarray(h - heading_prev) + math.pi) % (2.0 * math.pi) - math.pi)
+            k = int(abs(turn) // check.turn_step) + 1
+            f = np.linspace(0.0, 1.0, k + 1)[1:-1]
+            rows.append(np.column_stack([np.full(len(f), a[0]), np.full(len(f), a[1]), heading_prev + f * turn]))
+            arcs.append(np.full(len(f), s0))
+        t = np.arange(0.0, length, check.step_m)
+        rows.append(np.column_stack([a[0] + d[0] * t / length, a[1] + d[1] * t / length, np.full(len(t), h)]))
+        arcs.append(s0 + t)
+        s0 += length
+        heading_prev = h
+    if heading_prev is not None:
+        rows.append(np.array([[points[-1][0], points[-1][1], heading_prev]]))
+        arcs.append(np.array([s0]))
+    if not rows:
+        return np.zeros((0, 3)), np.zeros(0)
+    return np.concatenate(rows), np.concatenate(arcs)
+
+
+def test_the_rectangles_poses_built_at_once_are_those_built_leg_by_leg() -> None:
+    """Random polylines (on the grid's lattice or not, with zero and near-zero legs, sharp turns and
+    none): the same poses and arc lengths, float for float."""
+    planner = RoutePlanner(ROOM, [])
+    check = planner.fit
+    rng = np.random.default_rng(3)
+    for k in range(600):
+        n = int(rng.integers(1, 14))
+        pts = rng.uniform(0.0, 8.0, (n, 2))
+        if k % 3 == 0:
+            pts = np.rint(pts / 0.1) * 0.1
+        if k % 5 == 0 and n > 2:
+            pts[1] = pts[0]  # a leg of length 0
+        if k % 7 == 0 and n > 2:
+            pts[2] = pts[1] + 1e-10  # one under the 1e-9 m a leg needs
+        if k % 11 == 0 and n > 2:
+            pts[2] = pts[1] + (pts[1] - pts[0])  # straight on: no turn rows
+        got, want = check.poses(pts), _poses_leg_by_leg(check, pts)
+        assert got[0].shape == want[0].shape and got[0].tobytes() == want[0].tobytes(), f"case {k}"
+        assert got[1].tobytes() == want[1].tobytes(), f"case {k}"
+
+
+def test_a_planner_that_planned_before_plans_what_a_fresh_one_would() -> None:
+    """The planner keeps what earlier plans worked out (string pulling's steps, the ways round
+    echoes, the goal's field): along a walk to the goal with the echoes shifting a little each plan
+    (as the remembered points do), some appearing on the route, some going, each route is the one a
+    planner built for that plan alone makes, float for float."""
+    walls = np.vstack([ROOM, [[2.0, 4.5, 2.0, 6.0], [6.0, 0.0, 6.0, 1.5]]])
+    goal = (7.2, 5.2)
+    kept = RoutePlanner(walls, [])
+    rng = np.random.default_rng(8)
+    start = np.array([0.7, 0.8])
+    cluster = np.array([3.0, 2.8]) + rng.normal(0.0, 0.25, (20, 2))
+    reused = 0
+    for k in range(30):
+        start = start + (np.array(goal) - start) * 0.06 + rng.normal(0.0, 0.03, 2)
+        cluster = cluster + rng.normal(0.0, 0.02, cluster.shape)  # the estimate drifts: points move
+        echoes = np.vstack([cluster[: 10 + k % 10], start + rng.normal(0.0, 0.6, (k % 4, 2))]) if k % 6 else None
+        before = len(kept._pulls)
+        route = kept.plan(start, goal, echoes)
+        fresh = RoutePlanner(walls, []).plan(start, goal, echoes)
+        assert (route is None) == (fresh is None)
+        if route is None:
+            continue
+        reused += len(kept._pulls) == before and len(route.points) > 2
+        assert route.points.tobytes() == fresh.points.tobytes(), f"plan {k}"
+        assert route.misfit_m == fresh.misfit_m
+        assert [g.point.tobytes() for g in route.gates] == [g.point.tobytes() for g in fresh.gates]
+    assert reused > 0  # some plans took every step from earlier ones
+
+
+def test_string_pulling_reuses_a_step_only_where_the_clearance_it_read_is_the_same() -> None:
+    """The same grid path pulled on the map's clearance, then with an echo somewhere along it (the
+    cells an earlier step read now lower, or not): what a planner that pulled before keeps is what
+    a fresh planner keeps, and the echoes do change some of the strings."""
+    walls = np.vstack([ROOM, [[2.0, 4.5, 2.0, 6.0], [6.0, 0.0, 6.0, 1.5]]])
+    kept = RoutePlanner(walls, [])
+    start, goal = np.array([0.7, 0.8]), np.array([7.2, 5.2])
+    cells, clear, _ = kept._cells(start, goal, None)
+    ij = np.column_stack(np.divmod(np.asarray(cells), kept.nx))
+    pts = kept.origin + kept.settings.cell_m * ij[:, ::-1].astype(float)
+    pts[0], pts[-1] = start, goal
+    plain = kept._pull_string(pts, ij, clear)
+    rng = np.random.default_rng(4)
+    changed = 0
+    for k in range(40):
+        at = pts[int(rng.integers(len(pts) // 3, len(pts)))] + rng.normal(0.0, 0.4, 2)
+        lowered = kept.grid.with_obstacles(at + rng.normal(0.0, 0.05, (3, 2)), kept.settings.obstacle_radius_m)
+        kept._pull_string(pts, ij, clear if k % 2 else lowered)  # the map's steps, or these echoes', kept
+        got = kept._pull_string(pts, ij, lowered)
+        want = RoutePlanner(walls, [])._pull_string(pts, ij, lowered)
+        assert got.tobytes() == want.tobytes(), f"echo {k} at {at}"
+        changed += got.shape != plain.shape or got.tobytes() != plain.tobytes()
+    assert changed > 0
