@@ -238,13 +238,19 @@ class RoutePlanner:
         # a diagonal of one of them: such cells are never entered.
         return np.where(clear <= s.cell_m * math.sqrt(0.5), np.inf, factor)
 
-    def _factor_near(self, clear: np.ndarray, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(`_factor(clear)` for a grid that differs from the map's only within reach of `obs`, the
-        flat cells where it differs from the map's factor)."""
-        factor = self._map_factor().copy()
+    def _factor_near(self, clear: np.ndarray, obs: np.ndarray) -> tuple[np.ndarray, tuple[int, int, int, int]]:
+        """(`_factor(clear)` of the cells within reach of `obs`, that window (x0, x1, y0, y1)): a grid
+        that differs from the map's only within reach of `obs` has the map's factor elsewhere."""
         reach = self.grid.cap_m + self.settings.obstacle_radius_m
-        x0, x1, y0, y1 = self.grid.window(obs.min(axis=0) - reach, obs.max(axis=0) + reach)
-        near = self._factor(clear[y0:y1, x0:x1])
+        win = self.grid.window(obs.min(axis=0) - reach, obs.max(axis=0) + reach)
+        x0, x1, y0, y1 = win
+        return self._factor(clear[y0:y1, x0:x1]), win
+
+    def _factor_whole(self, near: np.ndarray, win: tuple[int, int, int, int]) -> tuple[np.ndarray, np.ndarray]:
+        """(the whole grid's factor with `near` in its window (`_factor_near`), the flat cells where
+        it differs from the map's factor)."""
+        x0, x1, y0, y1 = win
+        factor = self._map_factor().copy()
         factor[y0:y1, x0:x1] = near
         wy, wx = np.nonzero(near != self._map_factor()[y0:y1, x0:x1])
         return factor, (wy + y0) * self.nx + (wx + x0)
@@ -299,12 +305,19 @@ class RoutePlanner:
             return self._ways[key]
         cells = static.path(start_i)
         assert cells is not None
-        factor, changed = self._factor_near(clear, obs)
-        flat = factor.ravel()
-        steps = np.hypot(*np.diff(np.column_stack(np.divmod(np.asarray(cells), self.nx)), axis=0).T)
-        known = float((steps * flat[np.asarray(cells[1:], dtype=int)]).sum()) if len(cells) > 1 else 0.0
+        near, win = self._factor_near(clear, obs)
+        path = np.asarray(cells, dtype=int)
+        iy, ix = np.divmod(path, self.nx)
+        steps = np.hypot(*np.diff(np.column_stack([iy, ix]), axis=0).T)
+        # the path's factors with the echoes: the map's, but in their window
+        x0, x1, y0, y1 = win
+        factors = self._map_factor().ravel()[path[1:]]
+        inside = (ix[1:] >= x0) & (ix[1:] < x1) & (iy[1:] >= y0) & (iy[1:] < y1)
+        factors[inside] = near[iy[1:][inside] - y0, ix[1:][inside] - x0]
+        known = float((steps * factors).sum()) if len(cells) > 1 else 0.0
         c0 = float(static.cost[start_i])
         if known > c0 * (1.0 + 1e-9) + 1e-9:  # else: the map's route is as dear as ever, still the cheapest
+            factor, changed = self._factor_whole(near, win)
             cells = self.fields.toward(static, factor, changed, start_i, known)
         self._ways[key] = cells
         while len(self._ways) > 4:
@@ -373,12 +386,15 @@ class RoutePlanner:
         iy, ix = np.divmod(flat, self.nx)
         steps = np.hypot(np.diff(ix), np.diff(iy))
         cost = float((steps * self._factor(clear.ravel()[flat[1:]])).sum())
+        # the polyline every half cell at most: leg by leg a + (b - a) * i / n for 0 < i <= n
         legs = route.points
-        along = [legs[:1]]
-        for a, b in zip(legs[:-1], legs[1:]):
-            n = max(int(math.ceil(float(np.hypot(*(b - a))) / (self.settings.cell_m / 2.0))), 1)
-            along.append(a + (b - a) * (np.arange(1, n + 1) / n)[:, None])
-        near = cKDTree(np.concatenate(along + [pts]))
+        d = legs[1:] - legs[:-1]
+        n = np.array([max(int(math.ceil(v / (self.settings.cell_m / 2.0))), 1)
+                      for v in np.hypot(d[:, 0], d[:, 1]).tolist()], dtype=np.int64)
+        leg = np.repeat(np.arange(len(n)), n)
+        i = np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n) + 1
+        along = legs[:-1][leg] + d[leg] * (i / n[leg])[:, None]
+        near = cKDTree(np.concatenate([legs[:1], along, pts]))
         return RouteBasis(self._codes(obs), flat, cost, (int(ix[0]), int(iy[0])), static, near, fallback)
 
     def judge(self, route: Route, obstacles: np.ndarray | None) -> str:
@@ -402,7 +418,9 @@ class RoutePlanner:
         basis = route.basis
         if basis is None:
             return "changed"
-        codes = self._codes(self._obstacles(obstacles))
+        pts = finite_points(obstacles)  # snapped as `_obstacles` snaps them, their codes
+        codes = np.zeros(0, dtype=np.int64) if pts is None else np.unique(
+            _code(np.rint(pts / (self.settings.cell_m / 2.0))))
         added = np.setdiff1d(codes, basis.codes, assume_unique=True)
         if len(added):
             d, _ = basis.near.query(self._decode(added), distance_upper_bound=self.touch_m)
@@ -416,13 +434,12 @@ class RoutePlanner:
         pts = self._decode(gone)
         reach = self.grid.cap_m + self.settings.obstacle_radius_m
         x0, x1, y0, y1 = self.grid.window(pts.min(axis=0) - reach, pts.max(axis=0) + reach)
-        gx, gy = np.meshgrid(np.arange(x0, x1), np.arange(y0, y1))
-        centres = self.origin + self.settings.cell_m * np.column_stack([gx.ravel(), gy.ravel()])
-        d, _ = cKDTree(pts).query(centres, distance_upper_bound=reach)
-        rose = np.isfinite(d)
+        if x0 >= x1 or y0 >= y1:
+            return "same"
+        ry, rx = np.nonzero(self.grid.nearest_sq(pts, reach, (x0, x1, y0, y1)) < reach * reach)  # within reach
+        rx, ry = rx + x0, ry + y0
         sx, sy = basis.start
-        bound = np.hypot(gx.ravel()[rose] - sx, gy.ravel()[rose] - sy) + basis.static.cost[
-            gy.ravel()[rose] * self.nx + gx.ravel()[rose]]
+        bound = np.hypot(rx - sx, ry - sy) + basis.static.cost[ry * self.nx + rx]
         if len(bound) and float(bound.min()) < basis.cost * (1.0 - 1e-9) - 1e-9:
             return "fell"
         return "same"

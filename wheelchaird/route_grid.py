@@ -114,13 +114,13 @@ class ClearanceGrid:
         x0, x1, y0, y1 = self.window(pts.min(axis=0) - reach, pts.max(axis=0) + reach)
         if x0 >= x1 or y0 >= y1:
             return clear
-        d2 = self._nearest_sq(pts, reach, (x0, x1, y0, y1))
+        d2 = self.nearest_sq(pts, reach, (x0, x1, y0, y1))
         within = d2 < reach * reach  # as a k-d tree's query with that distance bound
         block = clear[y0:y1, x0:x1]
         block[within] = np.minimum(block[within], np.maximum(np.sqrt(d2[within]) - radius_m, 0.0))
         return clear
 
-    def _nearest_sq(self, pts: np.ndarray, reach: float, win: tuple[int, int, int, int]) -> np.ndarray:
+    def nearest_sq(self, pts: np.ndarray, reach: float, win: tuple[int, int, int, int]) -> np.ndarray:
         """The squared distance from each cell centre of the window (x0, x1, y0, y1) to the nearest
         point within `reach` of it (inf, or at least `reach` squared, where there is none).
 

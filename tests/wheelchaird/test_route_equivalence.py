@@ -1,9 +1,10 @@
 """The route planner's fast paths give exactly what the plain computations they replace gave.
 
 Equal means equal: the same floats bit for bit. The references are the
-planner's earlier code (a k-d tree query per cell of the echoes' window, the
-rectangle's poses a leg at a time, a planner built afresh for each plan),
-kept here only to compare against.
+planner's earlier code, kept here only to compare against: a k-d tree query
+per cell of the echoes' window (the clearance, the skip rule's cells an echo
+that went raised), the rectangle's poses and the route's samples a leg at a
+time, a planner built afresh for each plan.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from wheelchaird.route import RoutePlanner
+from wheelchaird.route import Route, RoutePlanner
 from wheelchaird.route_fit import FootprintCheck
 from wheelchaird.route_grid import ClearanceGrid
 
@@ -165,3 +166,76 @@ def test_string_pulling_reuses_a_step_only_where_the_clearance_it_read_is_the_sa
         assert got.tobytes() == want.tobytes(), f"echo {k} at {at}"
         changed += got.shape != plain.shape or got.tobytes() != plain.tobytes()
     assert changed > 0
+
+
+def _judge_by_tree(planner: RoutePlanner, route: Route, obstacles: np.ndarray) -> str:
+    """`RoutePlanner.judge` as it was: echo codes through `_obstacles`, the points that went
+    asked of a k-d tree for every cell of their window."""
+    basis = route.basis
+    codes = planner._codes(planner._obstacles(obstacles))
+    added = np.setdiff1d(codes, basis.codes, assume_unique=True)
+    if len(added):
+        d, _ = basis.near.query(planner._decode(added), distance_upper_bound=planner.touch_m)
+        if np.any(np.isfinite(d)):
+            return "changed"
+    gone = np.setdiff1d(basis.codes, codes, assume_unique=True)
+    if not len(gone):
+        return "same"
+    if not route.fits or basis.fallback:
+        return "changed"
+    pts = planner._decode(gone)
+    reach = planner.grid.cap_m + planner.settings.obstacle_radius_m
+    x0, x1, y0, y1 = planner.grid.window(pts.min(axis=0) - reach, pts.max(axis=0) + reach)
+    gx, gy = np.meshgrid(np.arange(x0, x1), np.arange(y0, y1))
+    centres = planner.origin + planner.settings.cell_m * np.column_stack([gx.ravel(), gy.ravel()])
+    d, _ = cKDTree(pts).query(centres, distance_upper_bound=reach)
+    rose = np.isfinite(d)
+    sx, sy = basis.start
+    bound = np.hypot(gx.ravel()[rose] - sx, gy.ravel()[rose] - sy) + basis.static.cost[
+        gy.ravel()[rose] * planner.nx + gx.ravel()[rose]]
+    if len(bound) and float(bound.min()) < basis.cost * (1.0 - 1e-9) - 1e-9:
+        return "fell"
+    return "same"
+
+
+def _along_leg_by_leg(planner: RoutePlanner, legs: np.ndarray) -> np.ndarray:
+    """The route's polyline every half cell at most, as the basis first sampled it."""
+    along = [legs[:1]]
+    for a, b in zip(legs[:-1], legs[1:]):
+        n = max(int(math.ceil(float(np.hypot(*(b - a))) / (planner.settings.cell_m / 2.0))), 1)
+        along.append(a + (b - a) * (np.arange(1, n + 1) / n)[:, None])
+    return np.concatenate(along)
+
+
+def test_the_skip_rule_judges_as_it_did_with_the_k_d_tree() -> None:
+    """Routes bent round a cluster of echoes, then echoes added beside them and forgotten (the bend
+    among them): the verdict is the earlier judge's every time, each verdict occurs, and the
+    route's sampled polyline (what a new echo's distance is read against) is the same floats."""
+    walls = np.vstack([ROOM, [[2.0, 4.5, 2.0, 6.0], [6.0, 0.0, 6.0, 1.5]]])
+    planner = RoutePlanner(walls, [])
+    start, goal = (1.0, 1.2), (7.0, 4.6)
+    rng = np.random.default_rng(21)
+    seen = {"same": 0, "fell": 0, "changed": 0}
+    for k in range(120):
+        bend = np.array([3.2, 2.4]) + rng.normal(0.0, 0.15, (int(rng.integers(3, 12)), 2))
+        elsewhere = rng.uniform([0.3, 0.3], [7.7, 5.7], (int(rng.integers(0, 8)), 2))
+        before = np.concatenate([bend, elsewhere])
+        route = planner.plan(start, goal, before)
+        if route is None:
+            continue
+        samples = _along_leg_by_leg(planner, route.points)
+        assert route.basis.near.data[: len(samples)].tobytes() == samples.tobytes()
+        keep = np.ones(len(before), dtype=bool)
+        if k % 4 == 1:
+            keep[: len(bend)] = False
+        elif k % 4 >= 2:
+            keep[len(bend):] = rng.random(len(elsewhere)) > 0.5
+        after = before[keep]
+        if k % 4 in (0, 3):
+            s_m = rng.uniform(0.5, route.length_m - 0.5)
+            side = rng.choice([0.6, 1.2, 1.4, 2.0, 3.0]) * rng.choice([-1.0, 1.0])
+            after = np.concatenate([after, (route.at(s_m) + [0.0, side])[None, :]])
+        verdict = planner.judge(route, after)
+        assert verdict == _judge_by_tree(planner, route, after), f"case {k}"
+        seen[verdict] += 1
+    assert min(seen.values()) > 0, seen
