@@ -447,21 +447,39 @@ class RoutePlanner:
     def _lines_clear(self, p0: np.ndarray, ends: np.ndarray, need: np.ndarray, clear: np.ndarray,
                      read: list[np.ndarray] | None = None) -> np.ndarray:
         """For each end, whether every cell of the straight line from p0 has at least its need
-        (the flat cells read are appended to `read`, if given)."""
+        (the flat cells read are appended to `read`, if given). The line is sampled every half
+        cell: p0 + t (end - p0) at t = k / (n - 1), each sample in its nearest cell."""
         step = self.settings.cell_m / 2.0
-        lengths = np.hypot(*(ends - p0).T)
+        span = ends - p0
+        lengths = np.hypot(*span.T)
         n = np.maximum(np.ceil(lengths / step).astype(int), 1) + 1
         line = np.repeat(np.arange(len(ends)), n)
         first = np.concatenate([[0], np.cumsum(n)[:-1]])
-        t = (np.arange(int(n.sum())) - first[line]) / (n[line] - 1)
-        xy = p0 + t[:, None] * (ends[line] - p0)
+        t = (np.arange(int(n.sum())) - first[line]) / (n - 1)[line]
+        xy = p0 + t[:, None] * span[line]
         c = np.rint((xy - self.origin) / self.settings.cell_m).astype(int)
-        cx = np.clip(c[:, 0], 0, self.nx - 1)
-        cy = np.clip(c[:, 1], 0, self.ny - 1)
+        np.maximum(c, 0, out=c)
+        np.minimum(c, [self.nx - 1, self.ny - 1], out=c)
+        cells = c[:, 1] * self.nx + c[:, 0]
         if read is not None:
-            read.append(cy * self.nx + cx)
-        ok = clear[cy, cx] >= need[line] - 1e-9
+            read.append(cells)
+        ok = clear.ravel()[cells] >= (need - 1e-9)[line]
         return np.logical_and.reduceat(ok, first)
+
+    def _first_blocked(self, p0: np.ndarray, pts: np.ndarray, js: np.ndarray, need: np.ndarray,
+                       clear: np.ndarray, read: list[np.ndarray]) -> int:
+        """The index in `js` of the first path point whose line from p0 does not hold (`_lines_clear`
+        with need[j]), len(js) when all do: lines tried in batches of 4, 8, 16, ... in order, so
+        the long lines past a short one that fails are not sampled."""
+        done, size = 0, 4
+        while done < len(js):
+            batch = js[done:done + size]
+            ok = self._lines_clear(p0, pts[batch], need[batch], clear, read)
+            if not ok.all():
+                return done + int(np.argmin(ok))
+            done += len(batch)
+            size *= 2
+        return len(js)
 
     def _pull_string(self, pts: np.ndarray, ij: np.ndarray, clear: np.ndarray) -> np.ndarray:
         """Keep a point only where a straight line from the last kept one would lose clearance.
@@ -487,7 +505,8 @@ class RoutePlanner:
                     kept.append(i)
                     continue
             read: list[np.ndarray] = [path[i:]]
-            floor = np.minimum.accumulate(need[i:])  # need[i..j].min() for each j
+            # need[i..j].min() for each j (indexed by j)
+            floor = np.concatenate([np.zeros(i), np.minimum.accumulate(need[i:])])
             # coarse: i+2, i+4, i+8, ... and the end; then every point between the last line
             # that held and the first that did not
             coarse = sorted({min(i + (1 << k), last) for k in range(1, max(last - i, 2).bit_length() + 1)})
@@ -495,15 +514,13 @@ class RoutePlanner:
             best = i + 1
             if coarse:
                 cj = np.asarray(coarse)
-                ok = self._lines_clear(pts[i], pts[cj], floor[cj - i], clear, read)
-                fail = int(np.argmin(ok)) if not ok.all() else len(cj)
+                fail = self._first_blocked(pts[i], pts, cj, floor, clear, read)
                 lo = int(cj[fail - 1]) if fail > 0 else i + 1
                 hi = int(cj[fail]) if fail < len(cj) else None
                 best = lo
                 if hi is not None and hi - lo > 1:
                     fj = np.arange(lo + 1, hi)
-                    fine = self._lines_clear(pts[i], pts[fj], floor[fj - i], clear, read)
-                    held = int(np.argmin(fine)) if not fine.all() else len(fj)
+                    held = self._first_blocked(pts[i], pts, fj, floor, clear, read)
                     if held > 0:
                         best = int(fj[held - 1])
             if key is not None:

@@ -186,16 +186,19 @@ class CostFields:
         hit = self._windows.get((wx, wy))
         if hit is not None:
             return hit
-        ly, lx = np.divmod(np.arange(wx * wy), wx)
         dxs = np.array([o[0] for o in _OFFSETS])
         dys = np.array([o[1] for o in _OFFSETS])
-        ok = (lx[:, None] + dxs >= 0) & (lx[:, None] + dxs < wx) & (ly[:, None] + dys >= 0) & (ly[:, None] + dys < wy)
+        # a step is in the window when its x and its y are: (wy, wx, 8) from a column and a row test
+        ok_x = (np.arange(wx)[:, None] + dxs >= 0) & (np.arange(wx)[:, None] + dxs < wx)
+        ok_y = (np.arange(wy)[:, None] + dys >= 0) & (np.arange(wy)[:, None] + dys < wy)
+        ok = (ok_y[:, None, :] & ok_x[None, :, :]).reshape(wx * wy, 8)
         counts = ok.sum(axis=1)
         u = np.repeat(np.arange(wx * wy), counts)
-        v = (np.arange(wx * wy)[:, None] + dys * wx + dxs)[ok]
+        v = (np.arange(wx * wy, dtype=np.int32)[:, None] + (dys * wx + dxs).astype(np.int32))[ok]
         st = np.broadcast_to(np.hypot(dxs, dys), ok.shape)[ok]
         indptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
-        out = (u, v.astype(np.int32), np.ascontiguousarray(st), indptr, ly * self.nx + lx)
+        offset = (np.arange(wy)[:, None] * self.nx + np.arange(wx)).ravel()
+        out = (u, v, np.ascontiguousarray(st), indptr, offset)
         self._windows[(wx, wy)] = out
         while len(self._windows) > 8:
             self._windows.pop(next(iter(self._windows)))
@@ -208,15 +211,22 @@ class CostFields:
         wx, wy = x1 - x0, y1 - y0
         u, v, st, indptr, offset = self._window_graph(wx, wy)
         cells = y0 * self.nx + x0 + offset  # local index -> flat cell
-        cy, cx = np.divmod(cells, self.nx)
         # the window's border cells (but the grid's edge) and the goal end the search: no steps out
-        border = ((cx == x0) & (x0 > 0)) | ((cx == x1 - 1) & (x1 < self.nx)) | (
-            (cy == y0) & (y0 > 0)) | ((cy == y1 - 1) & (y1 < self.ny)) | (cells == static.goal)
-        hc, fc = static.cost[cells], flat[cells]
-        hu, hv = hc[u], hc[v]
+        border = np.zeros((wy, wx), dtype=bool)
+        border[:, 0] |= x0 > 0
+        border[:, -1] |= x1 < self.nx
+        border[0, :] |= y0 > 0
+        border[-1, :] |= y1 < self.ny
+        gy, gx = divmod(int(static.goal), self.nx)
+        if x0 <= gx < x1 and y0 <= gy < y1:
+            border[gy - y0, gx - x0] = True
+        border = border.ravel()
+        hc = static.cost.reshape(self.ny, self.nx)[y0:y1, x0:x1].ravel()
+        fc = flat.reshape(self.ny, self.nx)[y0:y1, x0:x1].ravel()
         with np.errstate(invalid="ignore"):
-            w = st * fc[v] + hv - hu
-        w[~(np.isfinite(hu) & np.isfinite(hv)) | border[u]] = np.inf
+            w = st * fc[v] + hc[v] - hc[u]
+        lost = ~np.isfinite(hc)  # a step from or to a cell the map's field cannot reach, or from the border
+        w[(lost | border)[u] | lost[v]] = np.inf
         graph = csr_matrix((np.maximum(w, 0.0), v, indptr), shape=(wx * wy, wx * wy))
         sy, sx = divmod(int(start), self.nx)
         s_local = (sy - y0) * wx + (sx - x0)

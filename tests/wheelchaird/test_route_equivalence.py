@@ -239,3 +239,89 @@ def test_the_skip_rule_judges_as_it_did_with_the_k_d_tree() -> None:
         assert verdict == _judge_by_tree(planner, route, after), f"case {k}"
         seen[verdict] += 1
     assert min(seen.values()) > 0, seen
+
+
+def _window_graph_by_masks(nx: int, wx: int, wy: int) -> tuple[np.ndarray, ...]:
+    """A window's graph as `CostFields._window_graph` first built it: a mask per entry."""
+    from wheelchaird.route_field import _OFFSETS
+    ly, lx = np.divmod(np.arange(wx * wy), wx)
+    dxs = np.array([o[0] for o in _OFFSETS])
+    dys = np.array([o[1] for o in _OFFSETS])
+    ok = (lx[:, None] + dxs >= 0) & (lx[:, None] + dxs < wx) & (ly[:, None] + dys >= 0) & (ly[:, None] + dys < wy)
+    counts = ok.sum(axis=1)
+    u = np.repeat(np.arange(wx * wy), counts)
+    v = (np.arange(wx * wy)[:, None] + dys * wx + dxs)[ok]
+    st = np.broadcast_to(np.hypot(dxs, dys), ok.shape)[ok]
+    indptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
+    return u, v.astype(np.int32), np.ascontiguousarray(st), indptr, ly * nx + lx
+
+
+def test_a_windows_graph_is_the_one_built_entry_by_entry() -> None:
+    from wheelchaird.route_field import CostFields
+    fields = CostFields(97, 61)
+    for wx, wy in [(1, 1), (1, 8), (8, 1), (2, 3), (8, 8), (16, 40), (56, 61), (97, 8)]:
+        got = fields._window_graph(wx, wy)
+        want = _window_graph_by_masks(97, wx, wy)
+        for g, w in zip(got, want):
+            assert g.dtype == w.dtype and g.tobytes() == w.tobytes(), (wx, wy)
+
+
+def _pull_all_at_once(planner: RoutePlanner, pts: np.ndarray, ij: np.ndarray, clear: np.ndarray) -> np.ndarray:
+    """String pulling as it was first written: each step's coarse lines at once, then its fine ones."""
+    def lines_clear(p0: np.ndarray, ends: np.ndarray, need: np.ndarray) -> np.ndarray:
+        step = planner.settings.cell_m / 2.0
+        lengths = np.hypot(*(ends - p0).T)
+        n = np.maximum(np.ceil(lengths / step).astype(int), 1) + 1
+        line = np.repeat(np.arange(len(ends)), n)
+        first = np.concatenate([[0], np.cumsum(n)[:-1]])
+        t = (np.arange(int(n.sum())) - first[line]) / (n[line] - 1)
+        xy = p0 + t[:, None] * (ends[line] - p0)
+        c = np.rint((xy - planner.origin) / planner.settings.cell_m).astype(int)
+        cx = np.clip(c[:, 0], 0, planner.nx - 1)
+        cy = np.clip(c[:, 1], 0, planner.ny - 1)
+        return np.logical_and.reduceat(clear[cy, cx] >= need[line] - 1e-9, first)
+
+    need = np.minimum(clear[ij[:, 0], ij[:, 1]], planner.settings.prefer_m)
+    kept, i, last = [0], 0, len(pts) - 1
+    while i < last:
+        floor = np.minimum.accumulate(need[i:])
+        coarse = sorted({min(i + (1 << k), last) for k in range(1, max(last - i, 2).bit_length() + 1)})
+        coarse = [j for j in coarse if j > i + 1]
+        best = i + 1
+        if coarse:
+            cj = np.asarray(coarse)
+            ok = lines_clear(pts[i], pts[cj], floor[cj - i])
+            fail = int(np.argmin(ok)) if not ok.all() else len(cj)
+            lo = int(cj[fail - 1]) if fail > 0 else i + 1
+            hi = int(cj[fail]) if fail < len(cj) else None
+            best = lo
+            if hi is not None and hi - lo > 1:
+                fj = np.arange(lo + 1, hi)
+                fine = lines_clear(pts[i], pts[fj], floor[fj - i])
+                held = int(np.argmin(fine)) if not fine.all() else len(fj)
+                if held > 0:
+                    best = int(fj[held - 1])
+        kept.append(best)
+        i = best
+    return pts[kept]
+
+
+def test_string_pulling_in_batches_keeps_the_points_all_lines_at_once_kept() -> None:
+    """Grid paths from random starts round random echoes (the lines tried in growing batches,
+    steps taken from earlier plans): the same polyline as each step's lines all sampled at once."""
+    walls = np.vstack([ROOM, [[2.0, 4.5, 2.0, 6.0], [6.0, 0.0, 6.0, 1.5]]])
+    planner = RoutePlanner(walls, [])
+    goal = np.array([7.2, 5.2])
+    rng = np.random.default_rng(6)
+    for k in range(40):
+        start = rng.uniform([0.4, 0.4], [5.5, 5.6])
+        echoes = rng.uniform([0.5, 0.5], [7.5, 5.5]) + rng.normal(0.0, 0.3, (int(rng.integers(0, 25)), 2))
+        found = planner._cells(start, goal, echoes if len(echoes) else None)
+        if found is None:
+            continue
+        cells, clear, _ = found
+        ij = np.column_stack(np.divmod(np.asarray(cells), planner.nx))
+        pts = planner.origin + planner.settings.cell_m * ij[:, ::-1].astype(float)
+        pts[0], pts[-1] = start, goal
+        got = planner._pull_string(pts, ij, clear)
+        assert got.tobytes() == _pull_all_at_once(planner, pts, ij, clear).tobytes(), f"case {k}"
