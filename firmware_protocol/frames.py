@@ -147,6 +147,28 @@ def _check_values(values: tuple[int, ...], most: int) -> None:
         _check_u16(f"values[{i}]", value)
 
 
+_READ_RESPONSE_STRUCTS: dict[int, struct.Struct] = {}
+
+
+_WORDS_STRUCTS: dict[int, struct.Struct] = {}
+
+
+def _read_response_struct(n: int) -> struct.Struct:
+    """The layout of a read response's body with `n` registers (made once per n)."""
+    layout = _READ_RESPONSE_STRUCTS.get(n)
+    if layout is None:
+        layout = _READ_RESPONSE_STRUCTS[n] = struct.Struct(f">BBB{n}H")
+    return layout
+
+
+def _words_struct(n: int) -> struct.Struct:
+    """`n` big-endian u16 words (made once per n)."""
+    layout = _WORDS_STRUCTS.get(n)
+    if layout is None:
+        layout = _WORDS_STRUCTS[n] = struct.Struct(f">{n}H")
+    return layout
+
+
 def encode(frame: Frame) -> bytes:
     """The wire bytes of `frame`, CRC included. Raises FrameError for a frame the protocol cannot carry."""
     _check_u8("address", frame.address)
@@ -176,7 +198,7 @@ def encode(frame: Frame) -> bytes:
             raise FrameError(f"a read response uses function 0x03 or 0x04, got {frame.function!r}")
         _check_values(frame.values, MAX_READ_COUNT)
         n = len(frame.values)
-        body = struct.pack(f">BBB{n}H", frame.address, frame.function, 2 * n, *frame.values)
+        body = _read_response_struct(n).pack(frame.address, frame.function, 2 * n, *frame.values)
     elif isinstance(frame, WriteMultipleResponse):
         _check_u16("start", frame.start)
         if not isinstance(frame.count, int) or not 1 <= frame.count <= MAX_WRITE_COUNT:
@@ -202,11 +224,12 @@ def _exception_code(code: int) -> int:
         return code
 
 
+# FunctionCode(f) by a dict lookup (an Enum call costs a microsecond on every frame)
+_FUNCTION_CODES: dict[int, FunctionCode] = {int(f): f for f in FunctionCode}
+
+
 def _function_code(function: int) -> int:
-    try:
-        return FunctionCode(function)
-    except ValueError:
-        return function
+    return _FUNCTION_CODES.get(function, function)
 
 
 def _checked(raw: Buffer, crc_checked: bool = False) -> bytes:
@@ -241,7 +264,7 @@ def decode_request(raw: Buffer, *, crc_checked: bool = False) -> Request:
         start, count = struct.unpack(">HH", data)
         if not 1 <= count <= MAX_READ_COUNT:
             raise refuse(f"read count must be 1..{MAX_READ_COUNT}, got {count}")
-        return ReadRequest(address, FunctionCode(function), start, count)
+        return ReadRequest(address, _FUNCTION_CODES[function], start, count)
     if function == FunctionCode.WRITE_SINGLE:
         if len(data) != 4:
             raise refuse(f"write single carries 4 data bytes, got {len(data)}")
@@ -278,7 +301,7 @@ def decode_response(raw: Buffer, expect: Request | None = None, *, crc_checked: 
     elif function in _READS:
         if len(data) < 1 or data[0] != len(data) - 1 or data[0] % 2 or not 2 <= data[0] <= 2 * MAX_READ_COUNT:
             raise FrameError(f"read response byte count does not match its {len(data) - 1} value bytes")
-        response = ReadResponse(address, FunctionCode(function), struct.unpack(f">{data[0] // 2}H", data[1:]))
+        response = ReadResponse(address, _FUNCTION_CODES[function], _words_struct(data[0] // 2).unpack(data[1:]))
     elif function == FunctionCode.WRITE_SINGLE:
         if len(data) != 4:
             raise FrameError(f"write single response carries 4 data bytes, got {len(data)}")

@@ -129,6 +129,7 @@ class RegisterMap:
                 if a in self._by_address:
                     raise ValueError(f"{board}: {r.name} overlaps {self._by_address[a].name} at 0x{a:03X}")
                 self._by_address[a] = r
+        self._good_spans: set[tuple[int, int]] = set()  # spans check_span has passed (the few a master reads)
         # (name, address, width, signed) of every register in address order, for the block codecs.
         self.codec: tuple[tuple[str, int, int, bool], ...] = tuple(
             (r.name, r.address, r.width, r.kind in ("i16", "i32")) for r in self.registers
@@ -167,6 +168,8 @@ class RegisterMap:
 
     def check_span(self, start: int, count: int) -> None:
         """Raise RegisterError (code 0x02) unless every address of start..start+count-1 is defined."""
+        if (start, count) in self._good_spans:
+            return
         for a in range(start, start + count):
             if a not in self._by_address:
                 raise RegisterError(
@@ -174,6 +177,8 @@ class RegisterMap:
                     f"undefined 0x{a:03X}",
                     ExceptionCode.ILLEGAL_DATA_ADDRESS,
                 )
+        if len(self._good_spans) < 256:
+            self._good_spans.add((start, count))
 
     def check_write(self, start: int, words: Sequence[int]) -> dict[str, int]:
         """Validate writing raw `words` from `start`: every address defined (else 0x02), whole 32-bit
@@ -284,20 +289,6 @@ def _words_to_fields(block: RegisterMap, values: Sequence[int], count: int) -> d
     return out
 
 
-def _fields_to_words(block: RegisterMap, named: dict[str, int], count: int) -> list[int]:
-    words = [0] * count
-    for name, address, width, _ in block.codec:  # Register.to_words, unrolled
-        if name in named:
-            value = int(named[name])
-            if width == 2:
-                raw = value & 0xFFFFFFFF
-                words[address] = raw >> 16
-                words[address + 1] = raw & 0xFFFF
-            else:
-                words[address] = value & 0xFFFF
-    return words
-
-
 def _mode(value: int) -> Mode:
     try:
         return Mode(value)
@@ -335,10 +326,32 @@ def decode_cb405_inputs(values: Sequence[int]) -> Cb405Inputs:
     )
 
 
+def _field_plan(block: RegisterMap, attributes: Sequence[str]) -> tuple[tuple[str, int, int], ...]:
+    """(attribute, address, width) of each register an attribute of the same name (upper-cased) fills."""
+    return tuple((name, block.by_name(name.upper()).address, block.by_name(name.upper()).width) for name in attributes)
+
+
+def _plan_to_words(plan: tuple[tuple[str, int, int], ...], inputs: object, count: int) -> list[int]:
+    """The block's raw words from the planned attributes of `inputs` (Register.to_words, unrolled); the
+    registers no attribute fills (reserved) read 0."""
+    words = [0] * count
+    for name, address, width in plan:
+        value = int(getattr(inputs, name))
+        if width == 2:
+            raw = value & 0xFFFFFFFF
+            words[address] = raw >> 16
+            words[address + 1] = raw & 0xFFFF
+        else:
+            words[address] = value & 0xFFFF
+    return words
+
+
+_CB405_PLAN = _field_plan(CB405_INPUTS, [name for name, _ in _CB405_FIELDS])
+
+
 def encode_cb405_inputs(inputs: Cb405Inputs) -> list[int]:
     """The 14 raw values of input registers 0..13 (32-bit values wrap, signed ones in two's complement)."""
-    named = {upper: int(getattr(inputs, name)) for name, upper in _CB405_FIELDS}
-    return _fields_to_words(CB405_INPUTS, named, CB405_INPUT_COUNT)
+    return _plan_to_words(_CB405_PLAN, inputs, CB405_INPUT_COUNT)
 
 
 @dataclass(frozen=True, slots=True)
@@ -370,17 +383,22 @@ def decode_pic_inputs(values: Sequence[int]) -> PicInputs:
     )
 
 
+_PIC_PLAN = _field_plan(PIC_INPUTS, ["board_id", "fw_version", "status", "sensor_count", "sweep_seq", "tick_ms"])
+# RANGE_0..7 and AGE_0..7 are consecutive u16 runs (asserted, so the slices below stay the map's)
+_PIC_RANGES = PIC_INPUTS.by_name(_RANGE_NAMES[0]).address
+_PIC_AGES = PIC_INPUTS.by_name(_AGE_NAMES[0]).address
+assert [PIC_INPUTS.by_name(n).address for n in _RANGE_NAMES] == list(range(_PIC_RANGES, _PIC_RANGES + PIC_CHANNELS))
+assert [PIC_INPUTS.by_name(n).address for n in _AGE_NAMES] == list(range(_PIC_AGES, _PIC_AGES + PIC_CHANNELS))
+
+
 def encode_pic_inputs(inputs: PicInputs) -> list[int]:
     """The 32 raw values of input registers 0..31 (reserved registers 0)."""
     if len(inputs.ranges_mm) != PIC_CHANNELS or len(inputs.ages_ms) != PIC_CHANNELS:
         raise RegisterError(f"pic inputs carry {PIC_CHANNELS} ranges and ages")
-    named = {
-        "BOARD_ID": inputs.board_id, "FW_VERSION": inputs.fw_version, "STATUS": int(inputs.status),
-        "SENSOR_COUNT": inputs.sensor_count, "SWEEP_SEQ": inputs.sweep_seq, "TICK_MS": inputs.tick_ms,
-        **dict(zip(_RANGE_NAMES, inputs.ranges_mm)),
-        **dict(zip(_AGE_NAMES, inputs.ages_ms)),
-    }
-    return _fields_to_words(PIC_INPUTS, named, PIC_INPUT_COUNT)
+    words = _plan_to_words(_PIC_PLAN, inputs, PIC_INPUT_COUNT)
+    words[_PIC_RANGES : _PIC_RANGES + PIC_CHANNELS] = [int(v) & 0xFFFF for v in inputs.ranges_mm]
+    words[_PIC_AGES : _PIC_AGES + PIC_CHANNELS] = [int(v) & 0xFFFF for v in inputs.ages_ms]
+    return words
 
 
 class SensorMissing(Enum):

@@ -176,7 +176,9 @@ class Cb405Firmware(RegisterBoard):
         self._sample()
         while self._t < t:
             t_next = t
-            deadline = self._watchdog_deadline()
+            # _watchdog_deadline(), inline (the same expression)
+            deadline = (self._last_feed_t + self._holding["WATCHDOG_MS"] / 1000.0
+                        if self._mode == _AUTO and not self._tripped else None)
             if deadline is not None and deadline < t_next:
                 t_next = deadline
             self._ramp(t_next - self._t)
@@ -286,8 +288,8 @@ class Cb405Firmware(RegisterBoard):
         self._holding["MODE"] = mode
 
     # ------------------------------------------------------------------ registers
-    def input_words(self, t: float) -> Mapping[int, int]:
-        """Input registers 0..13 now."""
+    def input_words(self, t: float) -> list[int]:
+        """Input registers 0..13 now (the list's index is the address)."""
         left, right = self.plant.encoder_counts()
         inputs = Cb405Inputs(
             board_id=CB405_BOARD_ID,
@@ -302,7 +304,7 @@ class Cb405Firmware(RegisterBoard):
             cmd_seq_applied=self._cmd_seq_applied,
             mode_active=self._mode,
         )
-        return dict(enumerate(encode_cb405_inputs(inputs)))
+        return encode_cb405_inputs(inputs)
 
     def holding_words(self) -> Mapping[int, int]:
         """Holding registers 0x100..0x106."""

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import time
 
+_INF = float("inf")
+
 
 class ClockError(ValueError):
     """Time asked to run backwards, or a non-finite time."""
@@ -30,9 +32,9 @@ class LockstepClock:
 
     def advance_to(self, t_s: float) -> None:
         """Set the time to `t_s` (not earlier than now)."""
-        if not t_s == t_s or t_s in (float("inf"), float("-inf")):
-            raise ClockError(f"clock: time must be finite, got {t_s!r}")
-        if t_s < self._now_s:
+        if not self._now_s <= t_s < _INF:  # one test for the usual case; NaN fails it too
+            if not t_s == t_s or t_s in (_INF, -_INF):
+                raise ClockError(f"clock: time must be finite, got {t_s!r}")
             raise ClockError(f"clock: cannot go back from {self._now_s!r} s to {t_s!r} s")
         self._now_s = float(t_s)
 

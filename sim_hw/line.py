@@ -31,7 +31,7 @@ RX_LIMIT_BYTES = 4096
 class FrameHandler(Protocol):
     """The board side of a line: a Modbus slave answering one framed request."""
 
-    def on_frame(self, raw: bytes, t: float) -> bytes | None: ...
+    def on_frame(self, raw: bytes, t: float, *, crc_checked: bool = False) -> bytes | None: ...
 
 
 @dataclass(frozen=True)
@@ -413,6 +413,9 @@ class Line:
         self._board_tx_free_s = 0.0
         self._last_board_rx_s: float | None = None  # last byte heard since the last silence
         self._rx = bytearray()  # what the master can read now
+        # next_board_event_time() as last worked out; None when what it depends on (the bytes on the way
+        # to the board, the last one heard, the silence) has changed since
+        self._board_event_s: float | None = None
 
     # ----- configuration and faults
     @property
@@ -425,6 +428,7 @@ class Line:
         self._settings = settings
         self._char_s = settings.char_time_s
         self._silence_s = settings.silence_s
+        self._board_event_s = None
 
     def configure(self, **changes: object) -> None:
         """Change baud, parity, bytesize, stopbits or turnaround (as a port's settings would)."""
@@ -476,6 +480,7 @@ class Line:
         char_s = self._char_s
         start_s = max(t, self._master_tx_free_s)
         self._to_board.push(start_s, char_s, wire)
+        self._board_event_s = None
         self._master_tx_free_s = start_s + len(wire) * char_s
         self.stats.request_bytes += len(wire)
         if self.wire_log is not None:
@@ -503,6 +508,7 @@ class Line:
     def reset_output(self, t: float) -> None:
         """Abort what the master has written and the wire has not carried yet."""
         self._to_board.drop_after(t + self._char_s)
+        self._board_event_s = None
         self._master_tx_free_s = self._to_board.last_arrival() if self._to_board.chunks else t
 
     def out_waiting(self, t: float) -> int:
@@ -524,6 +530,13 @@ class Line:
         Bytes arriving at either end change nothing outside the line, so the
         emulator need not stop for each of them; `advance` delivers them.
         """
+        cached = self._board_event_s
+        if cached is not None:
+            return cached
+        cached = self._board_event_s = self._next_board_event_time()
+        return cached
+
+    def _next_board_event_time(self) -> float:
         silence_s = self._silence_s
         last = self._last_board_rx_s
         for start_s, char_s, data, first in self._to_board.chunks:
@@ -560,6 +573,7 @@ class Line:
                 t_board = to_board.first_arrival()
                 t_silence = self._silence_deadline()
                 if t_board <= t and t_board <= t_silence:  # a byte arriving on the deadline is not silence
+                    self._board_event_s = None
                     if bulk and 2.0 * to_board.chunks[0][1] < self._silence_s:
                         data, last_s = to_board.take_chunk(t)
                         self._decoder.receive_data(data)
@@ -567,6 +581,7 @@ class Line:
                     else:
                         self._byte_to_board()
                 elif t_silence <= t:
+                    self._board_event_s = None
                     self._end_of_frame(t_silence)
                 else:
                     break
@@ -606,29 +621,31 @@ class Line:
         frame_end_s = self._last_board_rx_s if self._last_board_rx_s is not None else t
         self._last_board_rx_s = None
         self._decoder.end_of_frame()
+        faults = self.faults
         while (raw := self._decoder.next_frame_bytes()) is not None:
             self.stats.requests_framed += 1
-            if any(f.drop_request(t) for f in self.faults):
+            if faults and any(f.drop_request(t) for f in faults):
                 self.stats.requests_dropped += 1
                 continue
-            if self._silent(t):
+            if faults and self._silent(t):
                 self.stats.unanswered += 1
                 continue
-            reply = self.slave.on_frame(raw, t)
+            reply = self.slave.on_frame(raw, t, crc_checked=True)  # the decoder's frames are CRC-valid
             if reply is None:
                 self.stats.unanswered += 1
                 continue
-            if any(f.drop_reply(t) for f in self.faults):
+            if faults and any(f.drop_reply(t) for f in faults):
                 self.stats.replies_dropped += 1
                 continue
             self._send_reply(reply, frame_end_s, t)
 
     def _send_reply(self, reply: bytes, frame_end_s: float, t: float) -> None:
-        turnaround_s = max(self.settings.turnaround_s, self._silence_s)
-        delay_s = sum(f.delay_s(t) for f in self.faults)
+        turnaround_s = max(self._settings.turnaround_s, self._silence_s)
+        faults = self.faults
+        delay_s = sum(f.delay_s(t) for f in faults) if faults else 0
         start_s = max(frame_end_s + turnaround_s + delay_s, self._board_tx_free_s, t)
         wire = bytes(reply)
-        for fault in self.faults:
+        for fault in faults:
             wire = fault.filter_reply(wire, start_s)
         char_s = self._char_s
         self._to_master.push(start_s, char_s, wire)
@@ -646,6 +663,7 @@ class Line:
         self._to_master.clear()
         self._decoder = RequestDecoder()
         self._last_board_rx_s = None
+        self._board_event_s = None
 
     def reset_board(self, t: float) -> None:
         """The board resets: it forgets the frame it was hearing and the reply it was sending."""
@@ -653,5 +671,6 @@ class Line:
         self._board_tx_free_s = t
         self._decoder = RequestDecoder()
         self._last_board_rx_s = None
+        self._board_event_s = None
         if self.on_board_reset is not None:
             self.on_board_reset(t)

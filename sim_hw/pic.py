@@ -42,6 +42,7 @@ from sim_hw.plant import PicPlant
 from sim_hw.slave import RegisterBoard
 
 SRF08_RANGING_S = 0.065
+_RANGING, _BUS_FAULT = int(PicStatus.RANGING), int(PicStatus.BUS_FAULT)
 
 
 class PicFirmware(RegisterBoard):
@@ -154,13 +155,11 @@ class PicFirmware(RegisterBoard):
     # ------------------------------------------------------------------ registers
     def status(self) -> PicStatus:
         """The STATUS bits now."""
-        s = PicStatus(0)
-        if self._channel is not None:
-            s |= PicStatus.RANGING
+        bits = _RANGING if self._channel is not None else 0  # plain ints, one PicStatus at the end
         bus_fault = getattr(self.plant, "bus_fault", None)
         if bus_fault is not None and bus_fault():
-            s |= PicStatus.BUS_FAULT
-        return s
+            bits |= _BUS_FAULT
+        return PicStatus(bits)
 
     def _range(self, channel: int) -> int:
         """RANGE_i: the latest ranging, converted now if it was left pending."""
@@ -177,27 +176,36 @@ class PicFirmware(RegisterBoard):
             return AGE_MAX_MS
         return min(AGE_MAX_MS, int(math.floor((self._t - at) * 1000.0 + 1e-6)))
 
-    def input_words(self, t: float) -> Mapping[int, int]:
-        """Input registers 0..31 now."""
+    def input_words(self, t: float) -> list[int]:
+        """Input registers 0..31 now (the list's index is the address)."""
         enabled = self._holding["ENABLE_MASK"] & self.fitted_mask
         resolve = getattr(self.plant, "resolve_rangings", None)
         if resolve is not None:
             pending = [entry[0] for i, entry in enumerate(self._pending) if entry is not None and enabled >> i & 1]
             if len(pending) > 1:
                 resolve(pending)  # one batch of geometry instead of one query each
-        ranges = tuple(self._range(i) if enabled >> i & 1 else RANGE_MISSING for i in range(PIC_CHANNELS))
-        ages = tuple(self._age_ms(i) if enabled >> i & 1 else AGE_MAX_MS for i in range(PIC_CHANNELS))
+        ranges = []
+        ages = []
+        now = self._t
+        for i in range(PIC_CHANNELS):
+            if enabled >> i & 1:
+                ranges.append(self._range(i))
+                at = self._measured_at[i]  # _age_ms, inline
+                ages.append(AGE_MAX_MS if at is None else min(AGE_MAX_MS, int(math.floor((now - at) * 1000.0 + 1e-6))))
+            else:
+                ranges.append(RANGE_MISSING)
+                ages.append(AGE_MAX_MS)
         inputs = PicInputs(
             board_id=PIC_BOARD_ID,
             fw_version=FW_VERSION,
             status=self.status(),
             sensor_count=self.sensor_count,
             sweep_seq=self._sweep_seq,
-            tick_ms=int(math.floor((self._t - self._t_reset) * 1000.0 + 1e-6)),
-            ranges_mm=ranges,
-            ages_ms=ages,
+            tick_ms=int(math.floor((now - self._t_reset) * 1000.0 + 1e-6)),
+            ranges_mm=tuple(ranges),
+            ages_ms=tuple(ages),
         )
-        return dict(enumerate(encode_pic_inputs(inputs)))
+        return encode_pic_inputs(inputs)
 
     def holding_words(self) -> Mapping[int, int]:
         """Holding registers 0x100..0x102."""

@@ -48,8 +48,8 @@ class RegisterBoard(ABC):
         """Run the board's own behaviour up to time `t` (seconds)."""
 
     @abstractmethod
-    def input_words(self, t: float) -> Mapping[int, int]:
-        """{address: raw u16} of every input register, as read now."""
+    def input_words(self, t: float) -> Mapping[int, int] | list[int]:
+        """{address: raw u16} of every input register, as read now (or a list of them, address 0 first)."""
 
     @abstractmethod
     def holding_words(self) -> Mapping[int, int]:
@@ -66,13 +66,15 @@ class RegisterBoard(ABC):
         address = request.address
         try:
             if isinstance(request, ReadRequest):
+                start, count = request.start, request.count
                 if request.function == FunctionCode.READ_INPUT:
                     block, words = self.inputs_map, self.input_words(t)
                 else:
                     block, words = self.holding_map, self.holding_words()
-                block.check_span(request.start, request.count)
-                span = range(request.start, request.start + request.count)
-                return ReadResponse(address, request.function, tuple(map(words.__getitem__, span)))
+                block.check_span(start, count)
+                if isinstance(words, list):  # registers from 0, in address order
+                    return ReadResponse(address, request.function, tuple(words[start : start + count]))
+                return ReadResponse(address, request.function, tuple(map(words.__getitem__, range(start, start + count))))
             if isinstance(request, WriteSingleRequest):
                 self.write_holding(self.holding_map.check_write(request.register, [request.value]), t)
                 return WriteSingleResponse(address, request.register, request.value)
@@ -105,9 +107,10 @@ class ModbusSlave:
         self.ignored = 0  # good frames for another address (or broadcast)
         self.exceptions = 0  # exception responses sent
 
-    def on_frame(self, raw: bytes, t: float) -> bytes | None:
-        """The reply to one framed request heard at time `t`, or None for silence."""
-        if not crc_ok(raw):
+    def on_frame(self, raw: bytes, t: float, *, crc_checked: bool = False) -> bytes | None:
+        """The reply to one framed request heard at time `t`, or None for silence. `crc_checked`: the
+        caller framed `raw` with a RequestDecoder, which hands out CRC-valid frames only."""
+        if not crc_checked and not crc_ok(raw):
             self.crc_errors += 1
             return None
         if raw[0] != self.address:
@@ -115,7 +118,7 @@ class ModbusSlave:
             return None
         self.requests += 1
         try:
-            request = decode_request(raw, crc_checked=True)  # crc_ok above
+            request = decode_request(raw, crc_checked=True)  # checked above or by the caller's decoder
         except ModbusException as refusal:
             self.board.advance(t)
             self.exceptions += 1

@@ -22,6 +22,11 @@ from sim_hw import registry
 _USAGE = 'expected "sim://cb405" or "sim://pic", optionally "?emulator=NAME"'
 
 
+def _reset_input(emulator: Any, line: Any) -> None:
+    emulator.sync()
+    line.reset_input()
+
+
 def parse_url(url: str) -> tuple[str, str]:
     """(board, emulator name) of a sim:// URL; SerialException if it is not one."""
     parts = urllib.parse.urlsplit(url)
@@ -46,7 +51,7 @@ class Serial(SerialBase):
         self._emulator: Any = None
         self._board = ""
         self._line: Any = None  # the emulator's line of this board (the same object while the emulator lives)
-        self._matched: Any = None  # (port settings, the line's LineSettings) last found to agree
+        self._matched: Any = None  # (port settings, the line's LineSettings object) last found to agree
         self._dead: str | None = None
         self._checked_s = 0.0
         super().__init__(*args, **kwargs)
@@ -84,7 +89,8 @@ class Serial(SerialBase):
         try:
             line = self._emulator.line(self._board)
             asked = (self._baudrate, self._parity, self._bytesize, self._stopbits)
-            if self._matched == (asked, line.settings):
+            matched = self._matched
+            if matched is not None and matched[1] is line.settings and matched[0] == asked:
                 return  # a timeout change (every read of the link sets one): the same settings, the same line
             wanted = (int(self._baudrate), str(self._parity), int(self._bytesize), float(self._stopbits))
             now = line.settings
@@ -111,13 +117,15 @@ class Serial(SerialBase):
         return emulator
 
     def _call(self, fn: Any, *args: Any) -> Any:
+        """`fn(emulator, *args)` after the checks (`fn` a function, or the name of an emulator method: no
+        closure made per call); a SerialException on the way kills the port."""
         emulator = self._alive()
         try:
             t = emulator.sync()
             line = self._line
             if line.faults and line.unplugged_between(self._checked_s, t):
                 raise SerialException("unplugged")
-            result = fn(emulator, *args)
+            result = getattr(emulator, fn)(*args) if fn.__class__ is str else fn(emulator, *args)
             self._checked_s = t
             return result
         except SerialException as exc:
@@ -127,20 +135,20 @@ class Serial(SerialBase):
     # ----- data
     @property
     def in_waiting(self) -> int:
-        return self._call(lambda e: e.port_in_waiting(self._board))
+        return self._call("port_in_waiting", self._board)
 
     def read(self, size: int = 1) -> bytes:
         if size <= 0:
             self._alive()
             return b""
-        return self._call(lambda e: e.port_read(self._board, size, self._timeout))
+        return self._call("port_read", self._board, size, self._timeout)
 
     def write(self, data: Any) -> int | None:
         payload = to_bytes(data)
-        return self._call(lambda e: e.port_write(self._board, payload))
+        return self._call("port_write", self._board, payload)
 
     def reset_input_buffer(self) -> None:
-        self._call(lambda e: (e.sync(), e.line(self._board).reset_input()))
+        self._call(_reset_input, self._line)
 
     def reset_output_buffer(self) -> None:
         self._call(lambda e: e.line(self._board).reset_output(e.sync()))

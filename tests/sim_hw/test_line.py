@@ -38,7 +38,7 @@ class CountingSlave:
         self.heard: list[tuple[bytes, float]] = []
         self.resets: list[float] = []
 
-    def on_frame(self, raw: bytes, t: float) -> bytes | None:
+    def on_frame(self, raw: bytes, t: float, *, crc_checked: bool = False) -> bytes | None:
         self.heard.append((raw, t))
         request = decode_request(raw)
         if request.address != 1:
