@@ -28,6 +28,10 @@ class Pose(NamedTuple):
     theta: float
 
 
+# Pose(x, y, theta) without the Python-level __new__ a NamedTuple has (the same tuple): for the physics steps.
+_new_pose = tuple.__new__
+
+
 def wrap_angle(theta: float) -> float:
     """θ wrapped to (-π, π]."""
     wrapped = math.remainder(theta, TWO_PI)
@@ -46,7 +50,7 @@ def arc_step(pose: Pose, dt: float, v_m_s: float, omega_rad_s: float) -> Pose:
     chord = v_m_s * dt * (math.sin(half) / half if half != 0.0 else 1.0)
     mid = theta + half
     heading = math.remainder(theta + 2.0 * half, TWO_PI)  # wrap_angle, inline: this runs every physics step
-    return Pose(x + chord * math.cos(mid), y + chord * math.sin(mid), math.pi if heading == -math.pi else heading)
+    return _new_pose(Pose, (x + chord * math.cos(mid), y + chord * math.sin(mid), math.pi if heading == -math.pi else heading))
 
 
 class Chair:

@@ -324,36 +324,38 @@ class Emulator:
         the same `motion_step_s` steps at those speeds and the board is moved
         to `t` once, after them.
         """
-        cb405, world = self._cb405, self._world
-        while self._world_t < t:
+        cb405, step, after_motion, ramping = self._cb405, self._world.step, self._after_motion, self._ramping
+        world_t = self._world_t
+        while world_t < t:
             before = tuple(cb405.wheel_output())
             moving = before != (0.0, 0.0)
-            if self._speeds_may_change and (self._ramping is None or self._ramping()):
-                t_step = min(t, self._world_t + self.ramp_step_s)
+            if self._speeds_may_change and (ramping is None or ramping()):
+                t_step = min(t, world_t + self.ramp_step_s)
                 cb405.advance(t_step)
                 after = tuple(cb405.wheel_output())
-                world.step(t_step - self._world_t, ((before[0] + after[0]) / 2.0, (before[1] + after[1]) / 2.0))
-                self._world_t = t_step
+                motion = step(t_step - world_t, ((before[0] + after[0]) / 2.0, (before[1] + after[1]) / 2.0))
+                world_t = self._world_t = t_step
                 self._speeds_may_change = after != before
                 if moving or after != (0.0, 0.0):
-                    self._after_motion(t_step)
+                    after_motion(t_step, motion)
                 continue
             # The speeds hold until t: (x + x) / 2 is x, so `before` is the mean over each step.
             if moving:
                 step_s = self.motion_step_s
-                world_t = self._world_t
                 while world_t < t:
                     t_step = min(t, world_t + step_s)
-                    world.step(t_step - world_t, before)
+                    motion = step(t_step - world_t, before)
                     world_t = self._world_t = t_step
-                    self._after_motion(t_step)
+                    after_motion(t_step, motion)
             else:
-                world.step(t - self._world_t, before)
-                self._world_t = t
+                step(t - world_t, before)
+                world_t = self._world_t = t
             cb405.advance(t)
             self._speeds_may_change = tuple(cb405.wheel_output()) != before
 
-    def _after_motion(self, t: float) -> None:
+    def _after_motion(self, t: float, motion: tuple[Any, Any, float] | None = None) -> None:
+        """After a physics step (`motion`: what World.step returned): latch the first collision's time, and
+        keep the smallest clearance seen, to within its tolerance."""
         world = self._world
         if self._collision_at_s is None and world.collided is not None:
             self._collision_at_s = t
@@ -361,17 +363,21 @@ class Emulator:
             return
         # The clearance shrinks at most by how far the footprint moved since the last exact query, so
         # query again only when that bound says a new minimum (within tolerance) is possible.
-        pose = world.pose
         last = self._clearance_pose
-        if pose is not last:
-            motion = world.last_motion
-            if motion is not None and motion[0] is last and motion[1] is pose:
-                self._moved_m += motion[2]  # the world's step worked it out (the same expression)
-            else:
-                self._moved_m += math.hypot(pose[0] - last[0], pose[1] - last[1]) + self._reach_m * abs(
-                    math.remainder(pose[2] - last[2], math.tau)
-                )
-            self._clearance_pose = pose
+        if motion is not None and motion[0] is last:
+            self._moved_m += motion[2]  # the world's step worked it out (the same expression)
+            self._clearance_pose = motion[1]
+        else:
+            pose = world.pose
+            if pose is not last:
+                motion = world.last_motion
+                if motion is not None and motion[0] is last and motion[1] is pose:
+                    self._moved_m += motion[2]
+                else:
+                    self._moved_m += math.hypot(pose[0] - last[0], pose[1] - last[1]) + self._reach_m * abs(
+                        math.remainder(pose[2] - last[2], math.tau)
+                    )
+                self._clearance_pose = pose
         tolerance_m = CLEARANCE_TOLERANCE_M + CLEARANCE_TOLERANCE_FRACTION * self.min_clearance_m
         if self._clearance_m - self._moved_m >= self.min_clearance_m - tolerance_m:
             return

@@ -285,10 +285,23 @@ def cone_echoes(
     # not a candidate any more (silent, or itself hidden and dropped): a live
     # candidate nearer would have been taken first. That gate spares the
     # crossing test in the common case.
+    # Without circles, every cone's first candidate (the nearest heard reflector) is judged in one pass
+    # of (cones x segments) arrays: the same elementwise operations as _hidden's for each cone alone.
+    # Only a cone whose first candidate is hidden goes on to the loop below.
+    first: list[Echo | None] | None = None
+    if has_segments and not has_circles:
+        first = _first_echoes(surfaces, seg_d_all, in_cone, dist2, ex1, ey1, qx, qy, perp2)
     echoes: list[Echo | None] = []
     for i, (apex_x, apex_y, *_) in enumerate(cones):
+        if first is not None:
+            echo = first[i]
+            if echo is not _HIDDEN:
+                echoes.append(echo)
+                continue
         if has_segments:
             seg_d, cone_in, cone_d2, cone_ex, cone_ey = seg_d_all[i], in_cone[i], dist2[i], ex1[i], ey1[i]
+            if first is not None:  # its first candidate was hidden: on to the next
+                seg_d[int(seg_d.argmin())] = math.inf
         if has_circles:
             circ_d, ux, uy, cos_inc = circ_d_all[i], ux_all[i], uy_all[i], cos_inc_all[i]
         while True:
@@ -323,6 +336,66 @@ def cone_echoes(
             echoes.append(Echo(length, surfaces.circle_names[i_circ], math.acos(float(cos_inc[i_circ]))))
             break
     return echoes
+
+
+# A cone's first candidate was hidden (a marker in _first_echoes' answer).
+_HIDDEN: Echo = Echo(math.nan, "", math.nan)
+
+
+def _first_echoes(
+    surfaces: Surfaces,
+    seg_d_all: np.ndarray,
+    in_cone: np.ndarray,
+    dist2: np.ndarray,
+    ex1: np.ndarray,
+    ey1: np.ndarray,
+    qx: np.ndarray,
+    qy: np.ndarray,
+    perp2: np.ndarray,
+) -> list[Echo | None]:
+    """For each cone (a row of the (cones, reflectors) arrays of cone_echoes, no circles): None when no
+    reflector is heard, the echo of the nearest one when nothing hides it, else _HIDDEN. Bit for bit what
+    cone_echoes' loop and _hidden find for that cone's first candidate (each row's argmin, blockers and
+    crossing test are the same elementwise operations, on a column of the cones' values)."""
+    k = len(seg_d_all)
+    rows = np.arange(k)
+    i_first = seg_d_all.argmin(axis=1)
+    d_first = seg_d_all[rows, i_first]
+    hidden = np.zeros(k, dtype=bool)
+    n = len(surfaces.segments)
+    if n:
+        blockers = in_cone[:, :n] & (dist2[:, :n] < d_first[:, None]) & (seg_d_all[:, :n] == math.inf)
+        gated = np.flatnonzero(blockers.any(axis=1) & (d_first != math.inf))
+        if len(gated):
+            own = i_first[gated]
+            px = qx[gated, own][:, None]
+            py = qy[gated, own][:, None]
+            ex, ey = ex1[gated, :n], ey1[gated, :n]
+            dx, dy = surfaces.dx[:n], surfaces.dy[:n]
+            denom = px * dy - py * dx  # as in _hidden, row by row
+            flat = denom == 0.0
+            denom = denom + flat
+            t = (ex * dy - ey * dx) / denom
+            u = (ex * py - ey * px) / denom
+            crossing = (t > 1e-9) & (t < 1.0 - 1e-9) & (u >= 0.0) & (u <= 1.0) & ~flat
+            segment = own < n
+            crossing[np.flatnonzero(segment), own[segment]] = False
+            hidden[gated] = crossing.any(axis=1)
+    out: list[Echo | None] = []
+    diffuse, names = surfaces.diffuse, surfaces.reflector_names
+    for i in range(k):
+        d_seg = d_first[i]
+        if d_seg == math.inf:
+            out.append(None)
+        elif hidden[i]:
+            out.append(_HIDDEN)
+        else:
+            i_seg = int(i_first[i])
+            inc = 0.0
+            if d_seg > 0 and not diffuse[i_seg]:
+                inc = math.acos(min(1.0, math.sqrt(float(perp2[i, i_seg] / d_seg))))
+            out.append(Echo(math.sqrt(float(d_seg)), names[i_seg], inc))
+    return out
 
 
 def _hidden(
@@ -408,17 +481,27 @@ def _box_distance(bx: np.ndarray, by: np.ndarray, fp: Footprint) -> np.ndarray:
     return np.hypot(ox, oy)
 
 
-_CORNERS: dict[Footprint, tuple[np.ndarray, np.ndarray]] = {}
+_CORNERS: dict[Footprint, tuple[np.ndarray, np.ndarray, float]] = {}
+# (footprint, its _corners()) of the last call: the one footprint a run asks about, found without hashing
+# (one tuple, swapped whole, so a thread never sees one footprint with another's corners)
+_last_corners: tuple[Footprint | None, tuple[np.ndarray, np.ndarray, float] | None] = (None, None)
 
 
-def _corners(fp: Footprint) -> tuple[np.ndarray, np.ndarray]:
-    """The rectangle's four corners as (4, 1) columns of x and y (made once per footprint)."""
+def _corners(fp: Footprint) -> tuple[np.ndarray, np.ndarray, float]:
+    """The rectangle's four corners as (4, 1) columns of x and y, and its half diagonal (made once per
+    footprint)."""
+    global _last_corners
+    last_fp, last = _last_corners
+    if last_fp is fp and last is not None:
+        return last
     corners = _CORNERS.get(fp)
     if corners is None:
         corners = _CORNERS[fp] = (
             np.array([fp.front, fp.front, -fp.back, -fp.back])[:, None],
             np.array([fp.half_width, -fp.half_width, fp.half_width, -fp.half_width])[:, None],
+            fp.half_diagonal,
         )
+    _last_corners = (fp, corners)
     return corners
 
 
@@ -454,7 +537,7 @@ def footprint_clearance(surfaces: Surfaces, fp: Footprint, pose: tuple[float, fl
         ends = np.minimum(ends[0], ends[1])
         x1, y1 = bx[0], by[0]
         # The box's corners against each segment (the length is the world frame's).
-        cx, cy = _corners(fp)
+        cx, cy, half_diagonal = _corners(fp)
         dx, dy = bx[1] - x1, by[1] - y1
         t = ((cx - x1) * dx + (cy - y1) * dy) * surfaces.inv_length2
         t = np.minimum(np.maximum(t, 0.0), 1.0)
@@ -464,7 +547,7 @@ def footprint_clearance(surfaces: Surfaces, fp: Footprint, pose: tuple[float, fl
         best, name = float(d[i]), surfaces.segment_names[i]
         # Every point of the box is within half a diagonal of a corner, so a
         # segment crossing it passes that close to one: only then clip.
-        if best <= fp.half_diagonal:
+        if best <= half_diagonal:
             hit = _segments_hit_box(np.array([x1, y1]), np.array([dx, dy]), fp)
             if hit.any():
                 return 0.0, surfaces.segment_names[int(np.argmax(hit))]

@@ -114,25 +114,28 @@ class World:
         self.chair.place(Pose(*pose))
         self._check_collision()
 
-    def step(self, dt: float, wheels: tuple[float, float]) -> None:
+    def step(self, dt: float, wheels: tuple[float, float]) -> tuple[Pose, Pose, float] | None:
         """Advance `dt` s with the wheels at (left, right) m/s as the CB405 drives them (configured terms).
 
         Pass the mean wheel speed over the step when the board is ramping.
-        Then checks for a collision (latched in `collided`).
+        Then checks for a collision (latched in `collided`). Returns the step's
+        `last_motion` (pose before, pose after, the most any footprint point
+        moved), or None when the chair stood still.
         """
         chair = self.chair
-        before = chair.pose
+        before = chair._pose  # chair.pose (the property, skipped: this runs every physics step)
         after = chair.step(dt, wheels[0], wheels[1])
         if after is before:  # standing still (or dt = 0)
-            return
+            return None
         x0, y0, theta0 = before
         x1, y1, theta1 = after
         dtheta = abs(math.remainder(theta1 - theta0, _TAU))
         moved = math.hypot(x1 - x0, y1 - y0) + self._reach_m * dtheta
-        self.last_motion = (before, after, moved)
+        motion = self.last_motion = (before, after, moved)
         self._budget_m -= moved
         if self._budget_m <= 0.0:
             self._check_collision()
+        return motion
 
     def _check_collision(self) -> None:
         clearance, name = footprint_clearance(self.surfaces, self.footprint, self.chair.pose)
