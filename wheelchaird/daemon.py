@@ -730,7 +730,7 @@ class Daemon:
         if self.modes.driving and self.localiser.suspect:
             faults.append(LOST_FAULT)  # the goal and the map's walls are placed by a wrong pose
         pose, cov = self.localiser.pose, self.localiser.cov
-        if not (np.all(np.isfinite(pose)) and np.all(np.isfinite(cov))):
+        if not (np.isfinite(pose).all() and np.isfinite(cov).all()):
             faults.append("non-finite pose estimate")
         return Localised(pose, cov, self._sure_now, faults)
 

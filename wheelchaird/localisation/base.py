@@ -83,7 +83,7 @@ class Estimator(ABC):
         if self.suspect:
             return "suspect"
         cov = self.cov
-        if not (np.all(np.isfinite(cov)) and np.all(np.isfinite(self.pose))):
+        if not (np.isfinite(cov).all() and np.isfinite(self.pose).all()):
             return "unsure"  # max(0.0, nan) is 0.0: a NaN must never read as a small SD
         small = math.sqrt(max(0.0, float(cov[0, 0] + cov[1, 1]))) <= SURE_SD_M
         return "sure" if small else "unsure"

@@ -51,19 +51,32 @@ class BeamModel:
         self._r_max = self.max_range_m[:, None]  # a column: a row of `expected` is a sensor
         lam = params.lambda_short_per_m
         self._no_surface_den = 1.0 - math.exp(-lam * float(self.max_range_m.max(initial=0.0)))
+        self._rand = params.z_rand / self._r_max  # (S, 1): the random reading's density, per sensor
+        # A sensor that heard nothing scores each particle one of two constants, whatever the range it
+        # predicts: their logs once here (np.log, as on the whole array).
+        self._log_lost, self._log_quiet = np.log(np.array([params.p_lost, 1.0 - params.p_unmapped]))
 
     def evaluate(self, z: np.ndarray, expected: np.ndarray) -> BeamLikelihood:
         """z: (S,) readings, NaN = no echo; expected: (S, N) predicted ranges, a row a sensor, inf = none."""
         p = self.p
         lam = p.lambda_short_per_m
-        r_max = self._r_max
-        z = np.asarray(z, dtype=float)[:, None]
+        z = np.asarray(z, dtype=float)
         has = np.isfinite(z)
-        zr = np.where(has, z, 0.0)
-        predicted = expected < r_max
+        rows = np.flatnonzero(has)  # the sensors that heard an echo
+        predicted = expected < self._r_max
+        # no echo: lost where a surface is predicted, else heard nothing rightly (a constant each)
+        log_prob = np.where(predicted, self._log_lost, self._log_quiet)
+        if len(rows) == 0:
+            return BeamLikelihood(log_prob.sum(axis=0), np.zeros(expected.shape[1], dtype=np.intp), 0)
+        # the rows with an echo: the mixture of the module doc, term by term
+        every = len(rows) == len(z)
+        r_max = self._r_max if every else self._r_max[rows]
+        rand = self._rand if every else self._rand[rows]
+        zr = z[rows][:, None]
+        seen = predicted if every else predicted[rows]
         # where nothing is predicted the range is the sensor's cap; a sensor inside a wall (a particle
         # in the furniture) predicts 0: keep the short term finite. fmin: a NaN prediction is no echo.
-        zs = np.fmin(expected, r_max)
+        zs = np.fmin(expected if every else expected[rows], r_max)
         np.maximum(zs, MIN_RANGE_M, out=zs)
         diff = zr - zs
         hit = diff / p.sigma_m
@@ -74,15 +87,15 @@ class BeamModel:
         short = np.multiply(zs, -lam)
         np.exp(short, out=short)
         np.subtract(1.0, short, out=short)
-        np.divide(p.z_short * lam * np.exp(-lam * zr), short, out=short)
-        hit += np.where(zr < zs, short, 0.0)
-        rand = p.z_rand / r_max
+        decay = np.exp(-lam * zr)
+        np.divide(p.z_short * lam * decay, short, out=short)
+        np.add(hit, short, out=hit, where=zr < zs)  # (elsewhere hit + 0.0 is hit)
         hit += rand
         hit *= 1.0 - p.p_lost  # the echo's density where the map predicts a surface
-        no_surface = p.p_unmapped * (lam * np.exp(-lam * zr) / self._no_surface_den * p.z_short + rand)
-        # an echo: its density; no echo: lost where a surface is predicted, else heard nothing rightly
-        prob = np.where(predicted, np.where(has, hit, p.p_lost), np.where(has, no_surface, 1.0 - p.p_unmapped))
-        near = np.abs(diff, out=diff) <= np.where(has, EXPLAINED_SIGMAS * p.sigma_m, -1.0)
-        near &= predicted
+        no_surface = p.p_unmapped * (lam * decay / self._no_surface_den * p.z_short + rand)
+        prob = np.where(seen, hit, no_surface)
+        log_prob[rows] = np.log(prob, out=prob)
+        near = np.abs(diff, out=diff) <= EXPLAINED_SIGMAS * p.sigma_m
+        near &= seen
         # summed sensor by sensor in their order (row after row), as a sum along a particle's row would be
-        return BeamLikelihood(np.log(prob, out=prob).sum(axis=0), near.sum(axis=0), int(has.sum()))
+        return BeamLikelihood(log_prob.sum(axis=0), near.sum(axis=0), len(rows))

@@ -21,24 +21,34 @@ X, Y, TH, SL, SR, ST = range(6)
 
 def sample_motion(particles: np.ndarray, v_left_m_s: float, v_right_m_s: float, dt_s: float, track_m: float,
                   params: PfParams, rng: np.random.Generator) -> None:
-    """Move every particle (N, 6) in place by one measured wheel step."""
+    """Move every particle (N, 6) in place by one measured wheel step.
+
+    Column by column (a column of the cloud is one operation along the particles; an operation
+    across its few columns is numpy's slow case), each step as few operations as the formulas allow."""
     n = len(particles)
     base_l, base_r = v_left_m_s * dt_s, v_right_m_s * dt_s
-    noise = rng.standard_normal((n, 2))
+    travel = 0.5 * (abs(base_l) + abs(base_r))
+    walking = travel > 0.0 and params.scale_walk_sd > 0.0
+    # the wheels' noise (n, 2) and then the scale factors' walk (n, 3): one draw, the same stream as two
+    draws = rng.standard_normal(5 * n if walking else 2 * n)
+    noise = draws[: 2 * n]
     sd_l = params.odometry_sd_rel * abs(base_l) + params.odometry_sd_abs_m * (base_l != 0.0)
     sd_r = params.odometry_sd_rel * abs(base_r) + params.odometry_sd_abs_m * (base_r != 0.0)
-    # both wheels at once: column 0 the left wheel's travel, column 1 the right's
-    wheels = particles[:, SL:SR + 1] * np.array([base_l, base_r])
-    noise *= np.array([sd_l, sd_r])
-    wheels += noise
-    dl, dr = wheels[:, 0], wheels[:, 1]
+    # each wheel's travel: its scale factor times the measured step, plus its noise
+    dl = np.multiply(particles[:, SL], base_l)
+    dr = np.multiply(particles[:, SR], base_r)
+    term = np.multiply(noise[0::2], sd_l)
+    dl += term
+    np.multiply(noise[1::2], sd_r, out=term)
+    dr += term
     ds = dl + dr
     ds *= 0.5
-    dth = np.subtract(dr, dl)
-    dth /= track_m * particles[:, ST]
-    mid = 0.5 * dth
+    dth = np.subtract(dr, dl, out=dr)
+    np.multiply(particles[:, ST], track_m, out=term)
+    dth /= term
+    mid = np.multiply(dth, 0.5, out=dl)
     mid += particles[:, TH]
-    heading = np.cos(mid)
+    heading = np.cos(mid, out=term)
     heading *= ds
     particles[:, X] += heading
     np.sin(mid, out=heading)
@@ -47,10 +57,10 @@ def sample_motion(particles: np.ndarray, v_left_m_s: float, v_right_m_s: float, 
     dth += particles[:, TH]
     dth += np.pi
     np.remainder(dth, 2.0 * np.pi, out=dth)
-    dth -= np.pi
-    particles[:, TH] = dth
-    travel = 0.5 * (abs(base_l) + abs(base_r))
-    if travel > 0.0 and params.scale_walk_sd > 0.0:
-        walk = rng.standard_normal((n, 3))
+    np.subtract(dth, np.pi, out=particles[:, TH])
+    if walking:
+        walk = draws[2 * n:]
         walk *= params.scale_walk_sd * np.sqrt(travel)
-        particles[:, SL:ST + 1] += walk
+        particles[:, SL] += walk[0::3]
+        particles[:, SR] += walk[1::3]
+        particles[:, ST] += walk[2::3]

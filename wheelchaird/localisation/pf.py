@@ -26,8 +26,17 @@ last one (or after a reset).
 The cycle reads the estimate several times (pose, cov, confidence, the
 calibration for the telemetry and the status): each is computed once per
 change of the cloud and kept until the next predict, update, resample or
-reset. Reading `particles` or `weights` from outside drops what is kept, so a
-caller that writes into them is answered from the changed cloud.
+reset; the cosines and sines of the particles' headings, which the sweep
+needs, until the particles move (the pose reads them after an update that
+only reweighed the cloud). Reading `particles` or `weights` from outside
+drops what is kept, so a caller that writes into them is answered from the
+changed cloud.
+
+The cycle runs these a few hundred particles at a time, so numpy's cost per
+call, not per element, is most of it: the arithmetic is written as few
+calls as it allows, along the particles (a column of the cloud at a time,
+never across its few columns, numpy's slow case), and each call computes
+exactly what the plain formula would, so a run is the same to the bit.
 """
 
 from __future__ import annotations
@@ -82,12 +91,29 @@ def low_variance_indices(weights: np.ndarray, n: int, rng: np.random.Generator) 
     Pointer k draws the first particle whose cumulative weight exceeds it (the last one past the end);
     found from the particles' side, where each cumulative weight ends its run of pointers, which is
     a search of the N weights among the n pointers rather than of every pointer among the weights."""
-    positions = (rng.random() + np.arange(n)) / n
+    positions = np.add(rng.random(), np.arange(n, dtype=np.float64))
+    positions /= n
     cumulative = np.cumsum(weights)
     cumulative[-1] = 1.0
     ends = np.searchsorted(positions, cumulative, side="left")  # pointers below each cumulative weight
     ends[-1] = n
-    return np.repeat(np.arange(len(weights)), np.diff(ends, prepend=0))
+    runs = np.empty_like(ends)  # the pointers each particle draws: the differences of `ends`
+    runs[0] = ends[0]
+    np.subtract(ends[1:], ends[:-1], out=runs[1:])
+    return np.repeat(np.arange(len(weights)), runs)
+
+
+def _labels(keys: np.ndarray) -> tuple[np.ndarray, int]:
+    """A label 0 .. B - 1 for each of the B distinct values of `keys` (by order of value), and B."""
+    order = np.argsort(keys)
+    ordered = keys[order]
+    starts = np.empty(len(keys), dtype=np.intp)  # 1 where a new value starts in the sorted keys
+    starts[0] = 0
+    np.not_equal(ordered[1:], ordered[:-1], out=starts[1:])
+    np.cumsum(starts, out=starts)
+    label = np.empty(len(keys), dtype=np.intp)
+    label[order] = starts
+    return label, int(starts[-1]) + 1
 
 
 class ParticleFilter(Estimator):
@@ -135,6 +161,7 @@ class ParticleFilter(Estimator):
         self._pose: np.ndarray | None = None
         self._cov: np.ndarray | None = None
         self._calibration: Calibration | None = None
+        self._trig: tuple[np.ndarray, np.ndarray] | None = None  # cos, sin of the headings (the sweep's)
         self._particles = np.zeros((params.max_particles, 6))
         self._weights = np.full(params.max_particles, 1.0 / params.max_particles)
         self._draw_scales(self._particles)
@@ -142,6 +169,8 @@ class ParticleFilter(Estimator):
         # can the cloud; the variance of a uniform quantisation error (step^2 / 12) of each
         cell, step = self.table.geometry.cell_m, 2.0 * math.pi / BINS
         self._quantisation = np.diag([cell * cell / 12.0, cell * cell / 12.0, step * step / 12.0])
+        # the count KLD-sampling asks for each number of occupied bins (at most the cloud's largest size)
+        self._need = np.maximum(kld_count(np.arange(params.max_particles + 1), params.kld_error), params.min_particles)
         self.reset((0.0, 0.0, 0.0))
 
     # -- the cloud, and what is kept of it until it changes ---------------------------------------
@@ -159,17 +188,20 @@ class ParticleFilter(Estimator):
     @property
     def weights(self) -> np.ndarray:
         """The particles' normalised weights (N,)."""
-        self._changed()
+        self._changed(cloud=False)
         return self._weights
 
     @weights.setter
     def weights(self, value: np.ndarray) -> None:
         self._weights = value
-        self._changed()
+        self._changed(cloud=False)
 
-    def _changed(self) -> None:
+    def _changed(self, cloud: bool = True) -> None:
+        """Drop what is kept of the estimate; with `cloud`, what is kept of the particles too (not only the weights)."""
         self._pose = self._cov = None
         self._calibration = None
+        if cloud:
+            self._trig = None
 
     # -- the interface --------------------------------------------------------------------------
     def reset(self, pose: Sequence[float], sd_xy_m: float | None = None, sd_theta_rad: float | None = None) -> None:
@@ -221,22 +253,26 @@ class ParticleFilter(Estimator):
         self._fresh = False
         self._moved_m = self._turned_rad = 0.0
         s = len(self.mounts)
-        z = np.full(s, np.nan)  # a sensor the sweep lacks is one that heard nothing
-        for i, r in enumerate(list(ranges_m)[:s]):
-            if r is not None and math.isfinite(float(r)):
-                z[i] = float(r)
+        readings = [math.nan if r is None else float(r) for r in list(ranges_m)[:s]]
+        # a sensor the sweep lacks is one that heard nothing, and so is an infinite reading
+        heard = [r if math.isfinite(r) else math.nan for r in readings] + [math.nan] * (s - len(readings))
+        z = np.array(heard, dtype=np.float64)
         p = self._particles
-        expected, free = self.table.sweep(p[:, X], p[:, Y], p[:, TH], self.mounts)
+        if self._trig is None:
+            self._trig = (np.cos(p[:, TH]), np.sin(p[:, TH]))
+        expected, free = self.table.sweep(p[:, X], p[:, Y], p[:, TH], self.mounts, trig=self._trig)
         lik = self.beam.evaluate(z, expected)
         log_p = lik.log_p
         log_p *= self.params.likelihood_power
         if not math.isfinite(float(log_p.sum())):  # any NaN or inf in the cloud (never, or nearly)
             # never NaN: a particle the arithmetic cannot judge is an unlikely one, not a poisoned cloud
             log_p = np.nan_to_num(log_p, nan=OFF_MAP_LOG, neginf=OFF_MAP_LOG)
-        log_p = np.where(free, log_p, log_p + OFF_MAP_LOG)
+        if not free.all():
+            np.add(log_p, OFF_MAP_LOG, out=log_p, where=~free)
         # The evidence of this sweep under the cloud (per sensor, geometric): for the recovery averages.
         top = float(log_p.max())
-        evidence = float(np.dot(self._weights, np.exp(log_p - top)))
+        scaled = np.subtract(log_p, top)
+        evidence = float(np.dot(self._weights, np.exp(scaled, out=scaled)))
         per_sensor = math.exp((top + math.log(max(evidence, 1e-300))) / max(s, 1))
         log_w = np.maximum(self._weights, 1e-300)
         np.log(log_w, out=log_w)
@@ -245,7 +281,7 @@ class ParticleFilter(Estimator):
         w = np.exp(log_w, out=log_w)
         w /= w.sum()
         self._weights = w
-        self._changed()
+        self._changed(cloud=False)
         self._watch.append((lik.echoes, float(np.dot(w, lik.explained))))
         if self._w_slow is None or self._w_fast is None:
             self._w_slow = self._w_fast = per_sensor
@@ -253,7 +289,7 @@ class ParticleFilter(Estimator):
             self._w_slow += self.params.alpha_slow * (per_sensor - self._w_slow)
             self._w_fast += self.params.alpha_fast * (per_sensor - self._w_fast)
         self.updates += 1
-        ess = 1.0 / float(np.sum(w ** 2))
+        ess = 1.0 / float(np.square(w, out=scaled).sum())
         if ess < self.params.resample_ess * len(w):
             self._resample()
 
@@ -262,7 +298,10 @@ class ParticleFilter(Estimator):
         """The weighted mean of the cloud (circular for theta)."""
         if self._pose is None:
             w, p = self._weights, self._particles
-            th = math.atan2(float(np.dot(w, np.sin(p[:, TH]))), float(np.dot(w, np.cos(p[:, TH]))))
+            if self._trig is None:
+                self._trig = (np.cos(p[:, TH]), np.sin(p[:, TH]))
+            cos, sin = self._trig
+            th = math.atan2(float(np.dot(w, sin)), float(np.dot(w, cos)))
             self._pose = np.array([float(np.dot(w, p[:, X])), float(np.dot(w, p[:, Y])), th])
         return self._pose.copy()
 
@@ -270,9 +309,19 @@ class ParticleFilter(Estimator):
     def cov(self) -> np.ndarray:
         """The weighted covariance of the cloud about `pose`, plus the map table's quantisation variance."""
         if self._cov is None:
-            d = self._particles[:, :3] - self.pose
-            d[:, 2] = (d[:, 2] + np.pi) % (2.0 * np.pi) - np.pi
-            cov = (d * self._weights[:, None]).T @ d
+            # column by column (an operation across the cloud's three columns is numpy's slow case)
+            p, w, mean = self._particles, self._weights, self.pose
+            d = np.empty((len(w), 3))
+            dw = np.empty((len(w), 3))
+            for j in (X, Y, TH):
+                np.subtract(p[:, j], mean[j], out=d[:, j])
+            heading = d[:, TH]  # about the mean, wrapped
+            heading += np.pi
+            np.remainder(heading, 2.0 * np.pi, out=heading)
+            heading -= np.pi
+            for j in (X, Y, TH):
+                np.multiply(d[:, j], w, out=dw[:, j])
+            cov = dw.T @ d
             cov += self._quantisation
             self._cov = 0.5 * (cov + cov.T)
         return self._cov.copy()
@@ -295,7 +344,11 @@ class ParticleFilter(Estimator):
         if self._calibration is None:
             w, s = self._weights, self._particles[:, SL:]
             mean = w @ s
-            sd = np.sqrt(np.maximum(w @ (s - mean) ** 2, 0.0))
+            spread = np.empty((len(w), 3))
+            for j in range(3):
+                np.subtract(s[:, j], mean[j], out=spread[:, j])
+            np.square(spread, out=spread)
+            sd = np.sqrt(np.maximum(w @ spread, 0.0))
             self._calibration = Calibration(float(mean[0]), float(mean[1]), float(mean[2]),
                                             float(sd[0]), float(sd[1]), float(sd[2]))
         return self._calibration
@@ -338,17 +391,22 @@ class ParticleFilter(Estimator):
         bx = np.floor(cloud[:, X] / p.kld_bin_xy_m).astype(np.int64) & 0x1FFFFF
         by = np.floor(cloud[:, Y] / p.kld_bin_xy_m).astype(np.int64) & 0x1FFFFF
         bt = np.floor(((cloud[:, TH] + np.pi) % (2 * np.pi)) / p.kld_bin_theta_rad).astype(np.int64)
-        bins, label = np.unique((bt << 42) | (by << 21) | bx, return_inverse=True)
-        drawn = label.reshape(-1)[rng.permutation(low_variance_indices(weights, m, rng))]
-        first = np.full(len(bins), m)  # where each bin is first drawn (m: never)
+        label, bins = _labels((bt << 42) | (by << 21) | bx)
+        drawn = label[rng.permutation(low_variance_indices(weights, m, rng))]
+        first = np.full(bins, m)  # where each bin is first drawn (m: never)
         np.minimum.at(first, drawn, np.arange(m))
         first.sort()
-        sizes = np.arange(1, m + 1)
-        bins_seen = np.searchsorted(first, sizes, side="left")
-        # the count each number of bins asks for, once per number rather than once per prefix
-        need = np.maximum(kld_count(np.arange(len(bins) + 1), p.kld_error), p.min_particles)
-        enough = sizes >= need[bins_seen]
-        n = int(sizes[np.argmax(enough)]) if enough.any() else m
+        # A prefix of `size` draws has seen k bins while first[k - 1] < size <= first[k]: the least size
+        # in that run that is at least the count k bins ask for, the first such run's.
+        least = np.empty(bins + 1)
+        least[0] = 1.0
+        np.add(first, 1.0, out=least[1:])
+        np.maximum(least, self._need[: bins + 1], out=least)
+        last = np.empty(bins + 1)
+        last[:bins] = first
+        last[bins] = m
+        fits = least <= last
+        n = int(least[np.argmax(fits)]) if fits.any() else m
         fresh = cloud[low_variance_indices(weights, n, rng)]
         recover = 0
         if self._w_slow and self._w_fast is not None and p.max_recovery_share > 0.0:

@@ -118,73 +118,75 @@ class RayTable:
         self._metres[NO_ECHO] = np.inf
 
     # -- lookups (vectorised over particles x sensors) --------------------------------------------
-    def _padded_cell(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """Index (as float) of each point's cell in the bordered grid; a point off the grid (or NaN) is on the border."""
-        cell = self.geometry.cell_m
-        ix = np.subtract(x, self.x0)
-        np.divide(ix, cell, out=ix)
-        np.rint(ix, out=ix)
-        np.fmax(ix, -1.0, out=ix)  # fmax: NaN becomes the border too
-        np.fmin(ix, float(self.nx), out=ix)
-        iy = np.subtract(y, self.y0)
-        np.divide(iy, cell, out=iy)
-        np.rint(iy, out=iy)
-        np.fmax(iy, -1.0, out=iy)
-        np.fmin(iy, float(self.ny), out=iy)
-        iy *= float(self._wide)
-        iy += ix
-        iy += float(self._wide + 1)
-        return iy
-
     def expected(self, x: np.ndarray, y: np.ndarray, heading: np.ndarray) -> np.ndarray:
         """Range (m) a cone at (x, y) pointing along `heading` hears; inf for no echo or off the grid."""
         x, y, heading = np.broadcast_arrays(*(np.asarray(v, dtype=np.float64) for v in (x, y, heading)))
-        return self._heard(self._padded_cell(x, y), heading)
+        return self._heard(self._padded_cells(np.stack([x, y])), heading.copy())
 
-    def sweep(self, x: np.ndarray, y: np.ndarray, theta: np.ndarray,
-              mounts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def sweep(self, x: np.ndarray, y: np.ndarray, theta: np.ndarray, mounts: np.ndarray,
+              trig: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
         """For poses (N,) and sensor mounts (S, 3) in the chair's frame: the range each sensor's cone hears
         (S, N: a row a sensor; inf for none) and whether each axle is free (N,), in one pass over the grid.
 
-        Sensor-major, so every operation runs along the particles (a few hundred), not along six sensors."""
+        Sensor-major, so every operation runs along the particles (a few hundred), not along six sensors;
+        x and y side by side in one array (2, S + 1, N), so each step of the cell's arithmetic is one
+        operation for both (and the axle's own position, its free-space test, is the last row)."""
         n, s = len(x), len(mounts)
-        c = np.cos(theta)
-        sn = np.sin(theta)
-        # the sensors' positions, and in a last row the axle's own (its free-space test)
-        sx = np.empty((s + 1, n))
-        sy = np.empty((s + 1, n))
-        term = np.empty((s, n))
-        mx, my = mounts[:, 0:1], mounts[:, 1:2]
-        np.multiply(mx, c, out=term)
-        np.add(x, term, out=sx[:s])
-        np.multiply(my, sn, out=term)
-        np.subtract(sx[:s], term, out=sx[:s])
-        np.multiply(mx, sn, out=term)
-        np.add(y, term, out=sy[:s])
-        np.multiply(my, c, out=term)
-        np.add(sy[:s], term, out=sy[:s])
-        sx[s] = x
-        sy[s] = y
-        flat = self._padded_cell(sx, sy)
-        free = self._free_flat[flat[s].astype(np.intp)]
-        np.add(theta, mounts[:, 2:3], out=term)
-        return self._heard(flat[:s], term), free
+        turning = np.empty((2, 1, n))  # cos, sin of the heading
+        turned = np.empty((2, 1, n))  # -sin, cos: the mount's y offset turned into the world
+        if trig is None:
+            np.cos(theta, out=turning[0, 0])
+            np.sin(theta, out=turning[1, 0])
+        else:
+            turning[0, 0], turning[1, 0] = trig
+        np.negative(turning[1, 0], out=turned[0, 0])
+        turned[1, 0] = turning[0, 0]
+        pos = np.empty((2, s + 1, n))
+        at = pos[:, :s]
+        # x + mx cos - my sin, y + mx sin + my cos (a - b is a + -b exactly)
+        np.multiply(mounts[:, 0:1], turning, out=at)
+        at[0] += x
+        at[1] += y
+        at += np.multiply(mounts[:, 1:2], turned)
+        pos[0, s] = x
+        pos[1, s] = y
+        cells = self._padded_cells(pos)
+        free = self._free_flat[cells[s]]
+        heading = np.add(theta, mounts[:, 2:3])
+        return self._heard(cells[:s], heading), free
 
-    def _heard(self, flat: np.ndarray, heading: np.ndarray) -> np.ndarray:
-        """Metres heard from bordered-grid cells `flat` (float indices) along `heading`."""
-        b = np.divide(heading, BIN_STEP_RAD)
-        np.rint(b, out=b)
-        bins = b.astype(np.intp)  # (a NaN heading belongs to a NaN position, which is on the border anyway)
-        bins %= BINS
-        index = flat.astype(np.intp)
-        index *= BINS
-        index += bins
-        return self._metres[self._flat[index]]
+    def _padded_cells(self, pos: np.ndarray) -> np.ndarray:
+        """Index of each point's cell in the bordered grid, for points (2, ...) x then y (overwritten);
+        a point off the grid (or NaN) is on the border."""
+        pos[0] -= self.x0
+        pos[1] -= self.y0
+        np.divide(pos, self.geometry.cell_m, out=pos)
+        np.rint(pos, out=pos)
+        np.fmax(pos, -1.0, out=pos)  # fmax: NaN becomes the border too
+        np.fmin(pos[0], float(self.nx), out=pos[0])
+        np.fmin(pos[1], float(self.ny), out=pos[1])
+        flat = pos[1]
+        flat *= float(self._wide)
+        flat += pos[0]
+        flat += float(self._wide + 1)
+        return flat.astype(np.intp)
+
+    def _heard(self, cells: np.ndarray, heading: np.ndarray) -> np.ndarray:
+        """Metres heard from bordered-grid cells `cells` (indices, overwritten) along `heading` (overwritten)."""
+        np.divide(heading, BIN_STEP_RAD, out=heading)
+        np.rint(heading, out=heading)
+        bins = heading.astype(np.intp)  # (a NaN heading belongs to a NaN position, which is on the border anyway)
+        wraps = bins // BINS  # bins % BINS, by the quicker floor division
+        wraps *= BINS
+        bins -= wraps
+        cells *= BINS
+        cells += bins
+        return np.take(self._metres, np.take(self._flat, cells))
 
     def is_free(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Whether each point is a place the chair's axle can be (on the map, outside known furniture)."""
         x, y = np.broadcast_arrays(np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64))
-        return self._free_flat[self._padded_cell(x, y).astype(np.intp)]
+        return self._free_flat[self._padded_cells(np.stack([x, y]))]
 
     # -- building ---------------------------------------------------------------------------------
     @staticmethod
