@@ -25,6 +25,9 @@ from wheelchaird.governor import SonarMount
 # move before the runs it gathered are gathered again (m; about two cycles at full speed).
 CHUNK = 16
 SPARE_M = 0.5
+# Relative slack of `within`'s squared-distance test: far above the rounding of the squares and of
+# hypot (a few 1e-16), far below any distance that matters.
+SQUARE_SLACK = 1e-9
 
 
 def sample_walls(segments: np.ndarray, step_m: float) -> np.ndarray:
@@ -40,12 +43,31 @@ def sample_walls(segments: np.ndarray, step_m: float) -> np.ndarray:
 def to_body(pose: Sequence[float], world: np.ndarray) -> np.ndarray:
     """World points in the body frame of `pose` (x forward, y left)."""
     x, y, th = float(pose[0]), float(pose[1]), float(pose[2])
+    return _rotated(th, world[:, 0] - x, world[:, 1] - y)
+
+
+def _rotated(th: float, dx: np.ndarray, dy: np.ndarray) -> np.ndarray:
+    """The offsets (dx, dy) from a pose turned into its body frame (heading th)."""
     c, s = math.cos(th), math.sin(th)
-    dx, dy = world[:, 0] - x, world[:, 1] - y
-    out = np.empty((len(world), 2))
+    out = np.empty((len(dx), 2))
     out[:, 0] = c * dx + s * dy
     out[:, 1] = -s * dx + c * dy
     return out
+
+
+def within(dx: np.ndarray, dy: np.ndarray, radius: float) -> np.ndarray:
+    """`np.hypot(dx, dy) < radius`, the same booleans, with `hypot` (the C library's, one element at a
+    time, some 5 ns each) only for the points whose squared distance lies within a billionth of the
+    radius's square: elsewhere the squares tell (their rounding, and hypot's, are a few 1e-16)."""
+    if not 1e-100 < radius < 1e100:  # (far from the underflow and overflow of the squares)
+        return np.hypot(dx, dy) < radius
+    d2 = dx * dx + dy * dy
+    r2 = radius * radius
+    inside = d2 < r2 * (1.0 - SQUARE_SLACK)
+    border = ~inside & (d2 <= r2 * (1.0 + SQUARE_SLACK))  # NaN: neither, as hypot's NaN is not < radius
+    if border.any():
+        inside[border] = np.hypot(dx[border], dy[border]) < radius
+    return inside
 
 
 class MapWalls:
@@ -76,8 +98,9 @@ class MapWalls:
             return np.zeros((0, 2))
         x, y = float(pose[0]), float(pose[1])
         pts = self._around(x, y, radius_m)
-        near = np.hypot(pts[:, 0] - x, pts[:, 1] - y) < radius_m
-        return to_body(pose, pts[near])
+        dx, dy = pts[:, 0] - x, pts[:, 1] - y
+        near = within(dx, dy, radius_m)
+        return _rotated(float(pose[2]), dx[near], dy[near])
 
     def _around(self, x: float, y: float, radius_m: float) -> np.ndarray:
         """The runs (in map order) that may hold a point within `radius_m` of (x, y): those within

@@ -17,7 +17,7 @@ from tests.wheelchaird.default_chair import SONARS
 from tests.wheelchaird.reference import mapwalls_v0 as ref
 from wheelchaird.governor import SonarMount
 from wheelchaird.mapfile import load_map
-from wheelchaird.mapwalls import MapWalls
+from wheelchaird.mapwalls import MapWalls, within
 
 ROOT = __import__("pathlib").Path(__file__).resolve().parents[2]
 coordinate = st.floats(-6.0, 6.0)
@@ -98,3 +98,29 @@ def test_a_drive_through_the_hall(start: tuple[float, float, float], steps: list
     for dx, dy, dth in [(0.0, 0.0, 0.0), *steps]:
         x, y, th = x + dx, y + dy, th + dth
         assert _bits(walls.near((x, y, th), radius)) == _bits(HALL_REF.near((x, y, th), radius))
+
+
+radius = st.one_of(st.floats(0.0, 5.0), st.sampled_from([0.0, -1.0, 2.0, 2.5, math.inf, math.nan, 1e-12, 1e-160]))
+offset = st.one_of(st.floats(-5.0, 5.0), st.sampled_from([0.0, -0.0, 1e-300, -1e-170, 1.0, -1.0]))
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.tuples(offset, offset), max_size=40), radius, st.floats(-1e-12, 1e-12))
+def test_within_is_the_plain_hypot_test(pts: list[tuple[float, float]], r: float, nudge: float) -> None:
+    p = np.array(pts, dtype=float).reshape(-1, 2)
+    if len(p) and math.isfinite(r):  # a point on the radius, and one a hair off it
+        a = float(np.arctan2(p[0, 1], p[0, 0]))
+        p = np.vstack([p, [[r * math.cos(a), r * math.sin(a)], [(r + nudge) * math.cos(a), (r + nudge) * math.sin(a)]]])
+    assert np.array_equal(within(p[:, 0], p[:, 1], r), np.hypot(p[:, 0], p[:, 1]) < r)
+
+
+def test_within_on_many_points_a_few_ulps_from_the_radius() -> None:
+    rng = np.random.default_rng(3)
+    a = rng.uniform(-math.pi, math.pi, 50000)
+    for r in (2.0, 2.5, 0.7):
+        d = r * (1.0 + rng.uniform(-1e-15, 1e-15, len(a)))
+        dx, dy = d * np.cos(a), d * np.sin(a)
+        dx[::97] = np.nan
+        inside = np.hypot(dx, dy) < r
+        assert np.array_equal(within(dx, dy, r), inside)
+        assert inside.any() and not inside.all()  # both sides of the radius were tried
