@@ -316,27 +316,19 @@ class Governor:
         now) towards `command` for one period, then brake to a stop; before that, for
         `command_delay_s` (in whole 50 ms steps), they hold the previous command: the command
         reaches the board that much after the poll the points are placed by."""
+        return self._poses(self._ramp_steps(command), self._delay_steps() if hold_steps is None else hold_steps)
+
+    def _ramp_steps(self, command: tuple[float, float]) -> list[tuple[float, float, float]]:
+        """Each 50 ms step of the ramp from the previous command towards `command` (for one period),
+        then to rest, as (v dt, w dt / 2, w dt): what `_poses` adds up, the products as the step by
+        step simulation had them ((v * dt) * cos, (0.5 * w) * dt, w * dt)."""
         s = self.settings
         a_step = s.max_accel_m_s2 * _RAMP_DT_S
-        track = self.region.track_m
+        two_track = 2.0 * self.region.track_m
         period, dt = s.period_s, _RAMP_DT_S
-        cos, sin = math.cos, math.sin
         cl, cr = command
         vl, vr = self.previous
-        x = y = th = 0.0
-        xs, ys, ths = [0.0], [0.0], [0.0]
-        if vl != 0.0 or vr != 0.0:
-            # the command is still on its way: the wheels hold the previous one
-            for _ in range(self._delay_steps() if hold_steps is None else hold_steps):
-                v = (vl + vr) / 2.0
-                w = (vr - vl) / track
-                mid = th + 0.5 * w * dt
-                x += v * dt * cos(mid)
-                y += v * dt * sin(mid)
-                th += w * dt
-                xs.append(x)
-                ys.append(y)
-                ths.append(th)
+        steps = []
         t = 0.0
         for _ in range(_RAMP_MAX_STEPS):
             # the target: the command for one period, then rest; each wheel moves towards it by
@@ -355,17 +347,34 @@ class Governor:
             m = lo if lo > tr else tr
             hi = vr + a_step
             nr = hi if hi < m else m
-            v = (vl + nl + vr + nr) / 4.0
-            w = ((vr + nr) - (vl + nl)) / (2.0 * track)
-            mid = th + 0.5 * w * dt
-            x += v * dt * cos(mid)
-            y += v * dt * sin(mid)
-            th += w * dt
+            w = ((vr + nr) - (vl + nl)) / two_track
+            steps.append(((vl + nl + vr + nr) / 4.0 * dt, 0.5 * w * dt, w * dt))
+            vl, vr = nl, nr
+            t += dt
+        return steps
+
+    def _poses(self, steps: list[tuple[float, float, float]], hold_steps: int) -> np.ndarray:
+        """The poses (M x 3) from rest at the origin through `hold_steps` steps at the previous command
+        (none when that is a standstill), then `steps` (`_ramp_steps`): midpoint heading, step by step."""
+        cos, sin = math.cos, math.sin
+        dt = _RAMP_DT_S
+        vl, vr = self.previous
+        x = y = th = 0.0
+        xs, ys, ths = [0.0], [0.0], [0.0]
+        if vl != 0.0 or vr != 0.0:
+            # the command is still on its way: the wheels hold the previous one
+            v = (vl + vr) / 2.0
+            w = (vr - vl) / self.region.track_m
+            held = [(v * dt, 0.5 * w * dt, w * dt)] * hold_steps
+            steps = held + steps
+        for v_dt, half_w_dt, w_dt in steps:
+            mid = th + half_w_dt
+            x += v_dt * cos(mid)
+            y += v_dt * sin(mid)
+            th += w_dt
             xs.append(x)
             ys.append(y)
             ths.append(th)
-            vl, vr = nl, nr
-            t += dt
         return np.array([xs, ys, ths]).T
 
     def _delay_steps(self) -> int:
@@ -406,12 +415,15 @@ class Governor:
             bound = self._ramp_reach_m(command) + reach + _REACH_SLACK_M
             if not ((np.abs(points[:, 0]) <= bound) & (np.abs(points[:, 1]) <= bound)).any():
                 return False
-        ramps = [self.ramp_trajectory(command)]
-        if self._delay_steps() and self.previous != (0.0, 0.0):
+        steps = self._ramp_steps(command)
+        hold = self._delay_steps()
+        poses = self._poses(steps, hold)
+        if hold and self.previous != (0.0, 0.0):
             # the delay is the last cycle's measure: the command may reach the board sooner, so the
-            # ramp without it must be clear too
-            ramps.append(self.ramp_trajectory(command, hold_steps=0))
-        return any(self._ramp_meets(poses, points, reach) for poses in ramps)
+            # ramp without it must be clear too; one test over both ramps' poses (a point is met
+            # along either exactly when it is met along both together)
+            poses = np.concatenate([poses, self._poses(steps, 0)])
+        return self._ramp_meets(poses, points, reach)
 
     def _ramp_meets(self, poses: np.ndarray, points: np.ndarray, reach: float) -> bool:
         """Whether the footprint (widened by the margin) meets any point along `poses` (M x 3)."""

@@ -17,6 +17,7 @@ from hypothesis import strategies as st
 
 from tests.wheelchaird.default_chair import FOOTPRINT, SONARS, TRACK
 from tests.wheelchaird.reference import governor_v0 as ref
+from tests.wheelchaird.reference import governor_v1 as ref_v1
 from wheelchaird.governor import Governor, GovernorSettings, SonarMount, SweptRegion, echo_arc, echo_arcs
 
 # x and y values the footprint's edges (and their margins) sit on: points exactly there, and a hair off
@@ -161,3 +162,48 @@ def test_the_ramp_stays_within_its_reach(limits: GovernorSettings, pl: float, pr
     poses = g.ramp_trajectory((l, r))
     reach = g._ramp_reach_m((l, r))
     assert np.abs(poses[:, :2]).max() <= reach
+
+
+delay = st.one_of(st.floats(0.0, 1.5), st.sampled_from([0.0, 0.05, 0.0671, 0.1, 0.3, 1.0, 2.0, -0.1, math.nan, math.inf]))
+
+
+@settings(max_examples=400, deadline=None)
+@given(limits, speed, speed, speed, speed, delay, points)
+def test_the_ramp_with_a_command_delay_equals_the_one_before(limits: GovernorSettings, pl: float, pr: float,
+                                                             l: float, r: float, delay_s: float, pts: np.ndarray) -> None:
+    # against the ramp as it was at 7c28927 (tests/wheelchaird/reference/governor_v1.py): the two ramps
+    # (held for the delay, and not) simulated and tested one after the other
+    new = Governor(limits, FOOTPRINT, TRACK, SONARS)
+    old = ref_v1.Governor(limits, FOOTPRINT, TRACK, SONARS)
+    for g in (new, old):
+        g.previous = (pl, pr)
+        g.command_delay_s = delay_s
+    for hold in (None, 0, 3):
+        assert _bits(new.ramp_trajectory((l, r), hold)) == _bits(old.ramp_trajectory((l, r), hold))
+    assert new.ramp_contact((l, r), pts) == old.ramp_contact((l, r), pts)
+
+
+@settings(max_examples=300, deadline=None)
+@given(limits, speed, speed, speed, speed, delay, ranges, points, explained, fired)
+def test_apply_with_a_command_delay_equals_the_one_before(limits: GovernorSettings, l: float, r: float, pl: float,
+                                                          pr: float, delay_s: float, rng: list[float | None],
+                                                          pts: np.ndarray, known: list[bool] | None,
+                                                          mounts: list[SonarMount] | None) -> None:
+    new = Governor(limits, FOOTPRINT, TRACK, SONARS)
+    old = ref_v1.Governor(limits, FOOTPRINT, TRACK, SONARS)
+    for g in (new, old):
+        g.reset(pl, pr)
+        g.command_delay_s = delay_s
+    remembered = pts if len(pts) else None
+    assert new.apply(l, r, rng, remembered, known, mounts) == old.apply(l, r, rng, remembered, known, mounts)
+    assert _bits(np.array(new.previous)) == _bits(np.array(old.previous))
+    assert new.apply(r, l, rng, remembered, known, mounts) == old.apply(r, l, rng, remembered, known, mounts)
+
+
+def test_the_delayed_ramp_tests_see_both_ramps_and_some_contacts() -> None:
+    # the equivalence above is only worth something if the delay changes the poses and some points are met
+    g = ref_v1.Governor(GovernorSettings(), FOOTPRINT, TRACK, SONARS)
+    g.previous, g.command_delay_s = (0.25, 0.1), 0.2
+    assert len(g.ramp_trajectory((0.1, 0.25))) > len(g.ramp_trajectory((0.1, 0.25), 0))
+    ahead = np.array([[FOOTPRINT.front_x + 0.3, 0.0]])
+    assert g.ramp_contact((0.25, 0.25), ahead) and not g.ramp_contact((0.25, 0.25), -ahead * 10)
