@@ -654,9 +654,14 @@ class EchoMemory:
         self._source = self._source[mask]
 
     def _sensor_pose(self, pose: Sequence[float], mount: SonarMount) -> tuple[float, float, float]:
-        x, y, th = (float(v) for v in pose)
+        return self._sensor_poses(pose, [mount])[0]
+
+    @staticmethod
+    def _sensor_poses(pose: Sequence[float], mounts: Sequence[SonarMount]) -> list[tuple[float, float, float]]:
+        """Each mount's pose in the frame `pose` is given in (the heading's cosine and sine taken once)."""
+        x, y, th = float(pose[0]), float(pose[1]), float(pose[2])
         c, s = math.cos(th), math.sin(th)
-        return (x + c * mount.x - s * mount.y, y + s * mount.x + c * mount.y, th + mount.theta)
+        return [(x + c * m.x - s * m.y, y + s * m.x + c * m.y, th + m.theta) for m in mounts]
 
     def update(self, t_s: float, pose: Sequence[float], ranges_m: Sequence[float | None],
                explained: Sequence[bool] | None = None, mounts: Sequence[SonarMount] | None = None) -> None:
@@ -690,7 +695,7 @@ class EchoMemory:
                if r is not None and math.isfinite(r) and r <= self.max_range_m and not known]
         if new:
             arcs = echo_arcs([m for _, m, _ in new], [r for _, _, r in new])  # type: ignore[misc]
-            origins = np.repeat(np.array([self._sensor_pose(pose, m) for _, m, _ in new]), _ARC_SAMPLES, axis=0)
+            origins = np.repeat(np.array(self._sensor_poses(pose, [m for _, m, _ in new])), _ARC_SAMPLES, axis=0)
             self._source = np.concatenate([self._source, np.repeat(np.array([i for i, _, _ in new]), _ARC_SAMPLES)])
             self._points = np.concatenate([self._points, self._to_world(pose, arcs)])
             self._times = np.concatenate([self._times, np.full(len(arcs), t_s)])
@@ -713,19 +718,18 @@ class EchoMemory:
               ) -> tuple[np.ndarray, np.ndarray] | None:
         """Which points a beam looks through (from about where they were heard), and which a beam
         hears again from a new place; one row per sensor with a usable reading (None: none has)."""
+        used = [(m, r) for m, r in zip(sonars, ranges_m) if r is None or math.isfinite(r)]
+        if not used:
+            return None
         rows = []
-        for m, r in zip(sonars, ranges_m):
-            if r is not None and not math.isfinite(r):
-                continue
+        for (m, r), at in zip(used, self._sensor_poses(pose, [m for m, _ in used])):
             # what the beam reaches: its range less the margin, or twice the range limit when silent;
             # the range an echo confirms points at (NaN: none, the beam heard nothing near enough)
             reach = (self.max_range_m * 2.0 if r is None else r) - self.clear_margin_m
             echo = r if r is not None and r <= self.max_range_m else math.nan
-            rows.append((m.x, m.y, m.theta, m.half_angle, reach, echo, *self._sensor_pose(pose, m)))
-        if not rows:
-            return None
-        table = np.array(rows)
-        mx, my, mth, half, reach, echo, sx, sy, sth = (table[:, i:i + 1] for i in range(9))
+            rows.append((m.x, m.y, m.theta, m.half_angle, reach, echo, *at))
+        # one column (sensors x 1) per quantity
+        mx, my, mth, half, reach, echo, sx, sy, sth = np.array(rows).T[:, :, None]
         body = self._to_body(pose, self._points)
         px, py = self._points[:, 0], self._points[:, 1]
         ox, oy = self._origins[:, 0], self._origins[:, 1]

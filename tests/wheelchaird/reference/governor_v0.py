@@ -242,6 +242,11 @@ class Governor(governor.Governor):
 class EchoMemory(governor.EchoMemory):
     """The echo memory as it was: one sensor after the other."""
 
+    def _sensor_pose(self, pose: Sequence[float], mount: SonarMount) -> tuple[float, float, float]:
+        x, y, th = (float(v) for v in pose)
+        c, s = math.cos(th), math.sin(th)
+        return (x + c * mount.x - s * mount.y, y + s * mount.x + c * mount.y, th + mount.theta)
+
     @staticmethod
     def _to_body(pose: Sequence[float], world: np.ndarray) -> np.ndarray:
         x, y, th = pose
