@@ -60,7 +60,7 @@ from wheelchaird.localisation import Estimator, make_estimator
 from wheelchaird.localisation.calibration import save_calibration
 from wheelchaird.localisation.odometry import Odometry
 from wheelchaird.mapfile import load_map
-from wheelchaird.mapwalls import MapWalls
+from wheelchaird.mapwalls import MapWalls, within
 from wheelchaird.modes import (
     DRIVING,
     FaultMonitor,
@@ -108,6 +108,11 @@ LOST_FAULT = "localisation lost: most sonar readings disagree with the map at th
 EXPLAIN_RADIUS_M = 2.5
 # ... and those this near are what the governor checks the swept footprint against (m).
 GOVERNOR_WALLS_M = 2.0
+# The CB405 STATUS bits the cycle reads, as plain ints (a bit test on the IntFlag costs 0.6 us).
+_MANUAL_ACTIVE = int(Cb405Status.MANUAL_ACTIVE)
+_JOYSTICK_DEFLECTED = int(Cb405Status.JOYSTICK_DEFLECTED)
+_ESTOP = int(Cb405Status.ESTOP)
+_BATTERY_LOW = int(Cb405Status.BATTERY_LOW)
 
 
 class StartError(RuntimeError):
@@ -690,7 +695,7 @@ class Daemon:
             self.last_ranges = ranges
         faults, degraded = self.monitor.check(cb_in, pic_in, driving=self.modes.driving)
         if cb_in is not None and self.modes.driving and cb_in.mode_active != Mode.AUTO and not (
-            cb_in.status & Cb405Status.MANUAL_ACTIVE
+            int(cb_in.status) & _MANUAL_ACTIVE
         ):
             faults.append(f"cb405 left AUTO by itself (MODE_ACTIVE {cb_in.mode_active.name})")
         step = None
@@ -783,13 +788,13 @@ class Daemon:
     def _stage_decide(self, polled: Polled, sensed: Sensed, loc: Localised, seen: Perceived, plan: Planned) -> Decided:
         """The mode machine: joystick, ESTOP, faults, the hysteresis switch, arrival."""
         cb_in = polled.cb405
-        status = cb_in.status if cb_in is not None else Cb405Status(0)
+        status = int(cb_in.status) if cb_in is not None else 0  # the bits as a plain int: & on the flag is slow
         obs = Observation(
             cb405_read=cb_in is not None,
             cb405_failed_out=self.monitor.failed_out("cb405"),
-            manual_active=bool(status & Cb405Status.MANUAL_ACTIVE),
-            joystick_deflected=bool(status & Cb405Status.JOYSTICK_DEFLECTED),
-            estop=bool(status & Cb405Status.ESTOP),
+            manual_active=bool(status & _MANUAL_ACTIVE),
+            joystick_deflected=bool(status & _JOYSTICK_DEFLECTED),
+            estop=bool(status & _ESTOP),
             faults=sensed.faults + loc.faults,
             distances_m=[math.inf if r is None else r for r in seen.avoid_ranges],
             arrived=self.seek.arrived(plan.distance_m),
@@ -834,7 +839,7 @@ class Daemon:
         known = [seen.heard, seen.explained_at]  # an explained echo: its mapped surface, and where it was heard
         walls = seen.walls
         if walls is not None and len(walls):
-            known.append(walls[np.hypot(walls[:, 0], walls[:, 1]) < GOVERNOR_WALLS_M])
+            known.append(walls[within(walls[:, 0], walls[:, 1], GOVERNOR_WALLS_M)])
         points = np.concatenate(known)
         moving = self.governor.previous  # what the wheels are ramping to: the last command passed
         result = self.governor.apply(wish[0], wish[1], sensed.ranges, points, seen.explained, sensed.fired)
@@ -949,7 +954,7 @@ class Daemon:
         cb = self.last_cb405
         if cb is not None:
             snap["battery_v"] = cb.battery_mv / 1000.0
-            snap["battery_low"] = bool(cb.status & Cb405Status.BATTERY_LOW)
+            snap["battery_low"] = bool(int(cb.status) & _BATTERY_LOW)
         # the estimator's calibration with its SDs and state (set above), else the record's scale factors
         snap.setdefault("calibration", record.calib if record is not None else None)
         snap["cmd"] = list(self.last_cmd)  # the wheel speeds last written to the CB405 (a stop writes zero at once)

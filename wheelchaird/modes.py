@@ -254,6 +254,11 @@ class ModeMachine:
         return {"mode": self.mode, "reason": self.reason, "goal": self.goal, "warnings": list(self.warnings)}
 
 
+_WATCHDOG_TRIPPED = int(Cb405Status.WATCHDOG_TRIPPED)
+_MOTOR_FAULT = int(Cb405Status.MOTOR_FAULT)
+_BUS_FAULT = int(PicStatus.BUS_FAULT)
+
+
 @dataclass(frozen=True)
 class FaultSettings:
     """Thresholds of the fault monitor (SI units)."""
@@ -302,16 +307,17 @@ class FaultMonitor:
             if self.failed_out("cb405"):
                 reasons.append(f"cb405 not answering ({self.failures['cb405']} transactions in a row)")
         else:
-            if driving and cb405.status & Cb405Status.WATCHDOG_TRIPPED:
+            status = int(cb405.status)  # a bit test on the IntFlag itself costs 0.6 us
+            if driving and status & _WATCHDOG_TRIPPED:
                 reasons.append("cb405 watchdog tripped")
-            if cb405.status & Cb405Status.MOTOR_FAULT:
+            if status & _MOTOR_FAULT:
                 reasons.append("cb405 motor fault")
         if pic is None:
             degraded = True
             if self.failed_out("pic"):
                 reasons.append(f"pic not answering ({self.failures['pic']} transactions in a row)")
         else:
-            if pic.status & PicStatus.BUS_FAULT:
+            if int(pic.status) & _BUS_FAULT:
                 reasons.append("pic sonar bus fault")
             if count_sweep:
                 if self._last_sweep is not None and pic.sweep_seq == self._last_sweep:
