@@ -126,10 +126,16 @@ def _dumps(obj: Mapping[str, Any]) -> str:
     whole first. The text is the same either way (tests/wheelchaird/test_telemetry_equivalence.py)."""
     if _plain_keys(obj):
         try:
-            return json.dumps(obj, allow_nan=False, separators=(",", ":"), default=_default)
+            return _ENCODE_NUMPY(obj)
         except ValueError:  # a non-finite float: written as null below
             pass
-    return json.dumps(to_json_value(obj), allow_nan=False, separators=(",", ":"))
+    return _ENCODE(to_json_value(obj))
+
+
+# `json.dumps(obj, allow_nan=False, separators=(",", ":")[, default=_default])` without building the
+# encoder again on every call (json.dumps does exactly this with any argument not its default).
+_ENCODE = json.JSONEncoder(allow_nan=False, separators=(",", ":")).encode
+_ENCODE_NUMPY = json.JSONEncoder(allow_nan=False, separators=(",", ":"), default=_default).encode
 
 
 def _rotate(path: Path, keep_previous: int) -> None:
@@ -190,7 +196,7 @@ class TelemetryWriter:
         if self._file is None:
             raise RuntimeError(f"telemetry {self.path}: writer is closed")
         line = _dumps(obj) + "\n"  # serialise first: a bad record writes nothing
-        size = len(line.encode("utf-8"))
+        size = len(line) if line.isascii() else len(line.encode("utf-8"))  # (json writes ASCII: \u escapes)
         if self.max_bytes and self._header is not None and self._bytes + size > self.max_bytes:
             self._next_part()
         self._put(line, size)
