@@ -128,6 +128,7 @@ class SweptRegion:
         self.margin_m = margin_m
         self._shape: tuple[object, ...] = ()
         self._paths: dict[tuple[float, float, float | None], _Path | None] = {}
+        self._fastest: dict[tuple[float, float], float] = {}  # (a signed zero gives the same speed)
 
     def _geometry(self) -> tuple[np.ndarray, np.ndarray, float]:
         """The corners widened sideways by the margin (x, y) and the widened half-diagonal;
@@ -141,17 +142,26 @@ class SweptRegion:
             reach = math.hypot(max(abs(fp.front_x), abs(fp.back_x)), fp.width / 2.0 + self.margin_m)
             self._corners = (corners[:, 0].copy(), corners[:, 1].copy(), reach)
             self._paths = {}
+            self._fastest = {}
             self._shape = shape
         return self._corners
 
     def fastest_point_m_s(self, left_m_s: float, right_m_s: float) -> float:
-        """Speed of the footprint's fastest point (one of its widened corners) for this command."""
-        v = (left_m_s + right_m_s) / 2.0
-        omega = (right_m_s - left_m_s) / self.track_m
-        cx, cy, _ = self._geometry()
-        # speed of each corner: |(v - omega*y, omega*x)|; the fastest point of a
-        # rectangle on a rigid motion is one of its corners
-        return float(np.hypot(v - omega * cy, omega * cx).max())
+        """Speed of the footprint's fastest point (one of its widened corners) for this command
+        (kept for the cycle's few commands: `travel_m` and `path` both ask it of each)."""
+        cx, cy, _ = self._geometry()  # (a changed shape forgets the kept speeds with the paths)
+        key = (left_m_s, right_m_s)
+        fastest = self._fastest.get(key)
+        if fastest is None:
+            v = (left_m_s + right_m_s) / 2.0
+            omega = (right_m_s - left_m_s) / self.track_m
+            # speed of each corner: |(v - omega*y, omega*x)|; the fastest point of a
+            # rectangle on a rigid motion is one of its corners
+            fastest = float(np.hypot(v - omega * cy, omega * cx).max())
+            if len(self._fastest) >= _PATHS_KEPT:
+                self._fastest.clear()
+            self._fastest[key] = fastest
+        return fastest
 
     def path(self, left_m_s: float, right_m_s: float, travel_m: float | None = None) -> _Path | None:
         """The sampled future poses of this motion over `travel_m` (default: the stop distance) of
@@ -275,9 +285,10 @@ def echo_arcs(mounts: Sequence[SonarMount], ranges_m: Sequence[float], samples: 
         return np.zeros((0, 2))
     angles = np.array([m.theta for m in mounts])[:, None] + np.array([_spread(m.half_angle, samples) for m in mounts])
     r = np.array(ranges_m, dtype=float)[:, None]
-    xs = np.array([m.x for m in mounts])[:, None] + r * np.cos(angles)
-    ys = np.array([m.y for m in mounts])[:, None] + r * np.sin(angles)
-    return np.stack([xs.ravel(), ys.ravel()], axis=-1)
+    out = np.empty((angles.size, 2))
+    out[:, 0] = (np.array([m.x for m in mounts])[:, None] + r * np.cos(angles)).ravel()
+    out[:, 1] = (np.array([m.y for m in mounts])[:, None] + r * np.sin(angles)).ravel()
+    return out
 
 
 class Governor:
@@ -636,7 +647,11 @@ class EchoMemory:
     def _to_world(pose: Sequence[float], body: np.ndarray) -> np.ndarray:
         x, y, th = pose
         c, s = math.cos(th), math.sin(th)
-        return np.stack([x + c * body[:, 0] - s * body[:, 1], y + s * body[:, 0] + c * body[:, 1]], axis=-1)
+        bx, by = body[:, 0], body[:, 1]
+        world = np.empty((len(body), 2))
+        world[:, 0] = x + c * bx - s * by
+        world[:, 1] = y + s * bx + c * by
+        return world
 
     @staticmethod
     def _to_body(pose: Sequence[float], world: np.ndarray) -> np.ndarray:

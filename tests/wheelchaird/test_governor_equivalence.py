@@ -116,8 +116,11 @@ def test_a_changed_margin_is_not_answered_from_the_kept_paths() -> None:
     region = SweptRegion(FOOTPRINT, TRACK, 0.25, 0.05)
     ahead = np.array([[FOOTPRINT.front_x + 0.1, FOOTPRINT.width / 2.0 + 0.12]])  # clear of 5 cm, inside 15 cm
     assert not region.hits(0.15, 0.15, ahead).any()
+    turn = region.fastest_point_m_s(0.1, -0.1)
     region.margin_m = 0.15
     assert region.hits(0.15, 0.15, ahead).any()
+    # nor the kept speed of the fastest corner (it is a wider corner now)
+    assert region.fastest_point_m_s(0.1, -0.1) == SweptRegion(FOOTPRINT, TRACK, 0.25, 0.15).fastest_point_m_s(0.1, -0.1) > turn
     assert ref.SweptRegion(FOOTPRINT, TRACK, 0.25, 0.15).hits(0.15, 0.15, ahead).any()
 
 
