@@ -749,7 +749,7 @@ class Daemon:
             # check covers it, and its arc (most of which is empty) need not be remembered
             explained, explained_at = self.walls.explains_at(
                 walls, sensed.fired or self.governor.sonars, sensed.ranges, MAP_EXPLAINS_M)
-        odom_now = tuple(float(v) for v in self.odometry.pose)
+        odom_now = tuple(self.odometry.pose.tolist())  # Python floats (a float64 array's tolist)
         if polled.pic is not None:
             self.memory.update(self.clock.now(), odom_now, sensed.ranges, explained, sensed.fired)
         # what the switch and the avoidance see: the live ranges, or nearer remembered echoes.
@@ -906,7 +906,7 @@ class Daemon:
         record = CycleRecord(
             k=k, t=t, mode=self.modes.mode, reason=self.modes.reason,
             pose=None if pose is None else _floats(pose),
-            cov=None if cov is None else [_floats(row) for row in cov],
+            cov=None if cov is None else _rows(cov),
             odom=None if self.odom_pose is None else _floats(self.odom_pose),
             truth=None if self.truth is None else _floats(self.truth()),
             ranges=list(self.last_ranges), wheel=list(self.last_wheel), cmd=None,
@@ -1040,6 +1040,13 @@ def _floats(values: Any) -> list[float]:
     if type(values) is np.ndarray and values.dtype == np.float64 and values.ndim == 1:
         return values.tolist()  # type: ignore[no-any-return]
     return [float(v) for v in values]
+
+
+def _rows(matrix: Any) -> list[list[float]]:
+    """`[_floats(row) for row in matrix]`; a 2-D float64 array's own `tolist` (the same floats)."""
+    if type(matrix) is np.ndarray and matrix.dtype == np.float64 and matrix.ndim == 2:
+        return matrix.tolist()  # type: ignore[no-any-return]
+    return [_floats(row) for row in matrix]
 
 
 _FIELD_NAMES: dict[type, tuple[str, ...]] = {}
