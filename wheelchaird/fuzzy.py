@@ -268,20 +268,28 @@ class RuleBase:
             if math.isnan(x):
                 return self._stop(0.0, ())
             x = lo if x < lo else hi if x > hi else x
-            mus.append(tuple(t(x) for t in terms))
+            mus.append(tuple([t(x) for t in terms]))
         n_out = len(self.outputs)
         acc = [0.0] * n_out
         total = 0.0
         strengths = []
+        keep = strengths.append
         product = self.conjunction == "product"
+        # (the conjunction chosen once, not per term; the sums in the rules' order, as written out)
         for ante, cons in self._compiled:
             w = 1.0
-            for i, ti in ante:
-                m = mus[i][ti]
-                w = w * m if product else (m if m < w else w)
-                if w == 0.0:
-                    break
-            strengths.append(w)
+            if product:
+                for i, ti in ante:
+                    w = w * mus[i][ti]
+                    if w == 0.0:
+                        break
+            else:
+                for i, ti in ante:
+                    m = mus[i][ti]
+                    w = m if m < w else w
+                    if w == 0.0:
+                        break
+            keep(w)
             if w > 0.0:
                 total += w
                 for k in range(n_out):
