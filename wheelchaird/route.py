@@ -40,6 +40,7 @@ chair has not turned at yet. Pure computation, no I/O.
 from __future__ import annotations
 
 import math
+from bisect import bisect_right
 from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -126,6 +127,8 @@ class Route:
         self._ab = self.points[1:] - self._a
         self._den = np.maximum((self._ab * self._ab).sum(axis=1), 1e-12)
         self._projected: dict[bytes, tuple[float, float]] = {}  # point -> `_project`: the same point, the same answer
+        self._lengths = self.lengths.tolist()  # `at` in floats: the same arithmetic, no array per call
+        self._xy = self.points.tolist()
         self.gate_s = [self._project(g.point)[0] for g in self.gates]
 
     @property
@@ -157,7 +160,7 @@ class Route:
             out = 0.0, float(np.hypot(*(xy - self.points[0])))
         else:
             a, ab, den = self._a, self._ab, self._den
-            t = np.clip(((xy - a) * ab).sum(axis=1) / den, 0.0, 1.0)
+            t = np.minimum(np.maximum(((xy - a) * ab).sum(axis=1) / den, 0.0), 1.0)
             foot = a + t[:, None] * ab
             d = np.hypot(*(xy - foot).T)
             i = int(np.argmin(d))
@@ -169,14 +172,15 @@ class Route:
 
     def at(self, s_m: float) -> np.ndarray:
         """The route point at arc length s (clamped to the ends)."""
-        s = min(max(s_m, 0.0), self.length_m)
-        i = int(np.searchsorted(self.lengths, s, side="right")) - 1
-        i = min(max(i, 0), len(self.points) - 2) if len(self.points) > 1 else 0
-        if len(self.points) == 1:
+        lengths = self._lengths
+        s = min(max(s_m, 0.0), lengths[-1])
+        if len(lengths) == 1:
             return self.points[0].copy()
-        span = self.lengths[i + 1] - self.lengths[i]
-        t = 0.0 if span <= 0 else (s - self.lengths[i]) / span
-        return self.points[i] + t * (self.points[i + 1] - self.points[i])
+        i = min(max(bisect_right(lengths, s) - 1, 0), len(lengths) - 2)
+        span = lengths[i + 1] - lengths[i]
+        t = 0.0 if span <= 0 else (s - lengths[i]) / span
+        (ax, ay), (bx, by) = self._xy[i], self._xy[i + 1]
+        return np.array([ax + t * (bx - ax), ay + t * (by - ay)])
 
     def carrot(self, xy: tuple[float, float] | np.ndarray, lookahead_m: float,
                stop_at_m: float = math.inf) -> tuple[np.ndarray, float, float]:
@@ -615,7 +619,7 @@ class RouteFollower:
             self.goal = goal
         off = math.inf
         if self.route is not None:
-            _, _, off = self.route.carrot((x, y), s.lookahead_m)
+            _, off = self.route._project(np.array([x, y]))  # the chair's distance off the route
         due = self.route is None or self._age >= s.replan_every or off > 2.0 * s.cell_m + s.lookahead_m / 2.0
         if due and self._still_best(obstacles, (x, y)):
             self._age = 0  # the route is what a plan would choose (or as safe, for a while): kept

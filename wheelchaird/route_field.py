@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 from collections import OrderedDict
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.sparse import csr_matrix
@@ -47,6 +47,9 @@ class Field:
     goal: int
     cost: np.ndarray
     next_cell: np.ndarray
+    # the last path read off to the goal in full, and where each of its cells is on it: the next
+    # cells from a cell are fixed, so a path that reaches one of them goes on as that path does
+    _last: dict[str, object] = field(default_factory=dict, compare=False, repr=False)
 
     def reachable(self, cell: int) -> bool:
         return bool(np.isfinite(self.cost[cell]))
@@ -55,12 +58,20 @@ class Field:
         """Flat cell indices from `cell` to the goal, or None when the goal cannot be reached."""
         if not self.reachable(cell):
             return None
+        last: list[int] = self._last.get("path", [])  # type: ignore[assignment]
+        at: dict[int, int] = self._last.get("at", {})  # type: ignore[assignment]
         out = [int(cell)]
         nxt = self.next_cell
         limit = len(nxt)
         while out[-1] != self.goal and len(out) <= limit:
+            k = at.get(out[-1])
+            if k is not None:  # on the last path (one that reached the goal): from here it is its rest
+                return out + last[k + 1:]
             out.append(int(nxt[out[-1]]))
-        return out
+        if out[-1] == self.goal:
+            self._last["path"] = out
+            self._last["at"] = {c: i for i, c in enumerate(out)}
+        return list(out)
 
 
 class CostFields:

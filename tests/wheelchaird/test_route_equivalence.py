@@ -325,3 +325,24 @@ def test_string_pulling_in_batches_keeps_the_points_all_lines_at_once_kept() -> 
         pts[0], pts[-1] = start, goal
         got = planner._pull_string(pts, ij, clear)
         assert got.tobytes() == _pull_all_at_once(planner, pts, ij, clear).tobytes(), f"case {k}"
+
+
+def test_a_fields_paths_read_after_others_are_those_walked_cell_by_cell() -> None:
+    """Paths from many cells of a goal's field, in an order where most meet one read before: each is
+    the walk along the next cells from its start to the goal (None where the goal is not reached)."""
+    planner = RoutePlanner(ROOM, [])
+    route = planner.plan((1.0, 1.0), (7.0, 5.0))
+    assert route is not None
+    field = planner.fields.cached((b"",), planner.cell_of((7.0, 5.0))[1] * planner.nx + planner.cell_of((7.0, 5.0))[0])
+    assert field is not None
+    rng = np.random.default_rng(2)
+    for cell in rng.integers(0, planner.nx * planner.ny, 300).tolist():
+        want = None
+        if np.isfinite(field.cost[cell]):
+            want = [cell]
+            while want[-1] != field.goal:
+                want.append(int(field.next_cell[want[-1]]))
+        got = field.path(cell)
+        assert got == want, cell
+        if got is not None:
+            got.append(-1)  # what a caller does with its list is no business of the field's
