@@ -206,6 +206,7 @@ class RoutePlanner:
         self.fields = CostFields(self.nx, self.ny)
         self._static_factor: np.ndarray | None = None
         self.fields.graph(self._map_factor())  # the map's weighted graph, once: a goal's field is one search
+        self._snapped: tuple[bytes, np.ndarray, np.ndarray] | None = None  # `_snap`'s last echoes
         self._ways: OrderedDict[tuple[int, bytes, int], list[int] | None] = OrderedDict()
         # string pulling's steps from kept cells: (cells read, their clearance, the step) by (path on, goal)
         self._pulls: OrderedDict[tuple[bytes, bytes], tuple[np.ndarray, bytes, int]] = OrderedDict()
@@ -223,11 +224,24 @@ class RoutePlanner:
 
     def _obstacles(self, obstacles: np.ndarray | None) -> np.ndarray | None:
         """Echo points snapped to half a cell (so one cost grid serves the cycles that heard the same)."""
+        return self._snap(obstacles)[1]
+
+    def _snap(self, obstacles: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None]:
+        """(the sorted integer codes of the echo points snapped to half a cell, those points; None
+        when there are none), read-only; the last echoes' are kept: a cycle's skip rule and its plan
+        ask for the same."""
         pts = finite_points(obstacles)
         if pts is None:
-            return None
-        q = self.settings.cell_m / 2.0
-        return self._decode(np.unique(_code(np.rint(pts / q))))
+            return np.zeros(0, dtype=np.int64), None
+        key = pts.tobytes()
+        if self._snapped is not None and self._snapped[0] == key:
+            return self._snapped[1], self._snapped[2]
+        codes = np.unique(_code(np.rint(pts / (self.settings.cell_m / 2.0))))
+        obs = self._decode(codes)
+        codes.setflags(write=False)
+        obs.setflags(write=False)
+        self._snapped = (key, codes, obs)
+        return codes, obs
 
     def clearance(self, obstacles: np.ndarray | None = None) -> np.ndarray:
         """The clearance grid (capped) with the given obstacle points (world frame) added."""
@@ -376,6 +390,8 @@ class RoutePlanner:
         """Snapped echo points (`_obstacles`) as sorted integer codes, one per point."""
         if obs is None:
             return np.zeros(0, dtype=np.int64)
+        if self._snapped is not None and obs is self._snapped[2]:
+            return self._snapped[1]  # the codes it was decoded from
         return np.unique(_code(np.rint(obs / (self.settings.cell_m / 2.0))))
 
     def _decode(self, codes: np.ndarray) -> np.ndarray:
@@ -422,9 +438,7 @@ class RoutePlanner:
         basis = route.basis
         if basis is None:
             return "changed"
-        pts = finite_points(obstacles)  # snapped as `_obstacles` snaps them, their codes
-        codes = np.zeros(0, dtype=np.int64) if pts is None else np.unique(
-            _code(np.rint(pts / (self.settings.cell_m / 2.0))))
+        codes, _ = self._snap(obstacles)
         added = np.setdiff1d(codes, basis.codes, assume_unique=True)
         if len(added):
             d, _ = basis.near.query(self._decode(added), distance_upper_bound=self.touch_m)
