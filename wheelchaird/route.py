@@ -104,8 +104,22 @@ class RouteBasis:
     cost: float
     start: tuple[int, int]
     static: CostField
-    near: cKDTree
+    near: np.ndarray
     fallback: bool = False  # the door-shaped route did not fit, this is the plain one
+    _tree: list[cKDTree] = field(default_factory=list, compare=False, repr=False)  # of `near`, when asked
+
+    def touches(self, points: np.ndarray, radius_m: float) -> bool:
+        """Whether any of `points` is nearer than `radius_m` to any of `near` (squared distances,
+        x then y, against the radius squared: a k-d tree's bounded query, which one answers when
+        the pairs are many)."""
+        if len(points) * len(self.near) <= 1 << 16:
+            dx = points[:, 0:1] - self.near[None, :, 0]
+            dy = points[:, 1:2] - self.near[None, :, 1]
+            return bool(np.any(dx * dx + dy * dy < radius_m * radius_m))
+        if not self._tree:
+            self._tree.append(cKDTree(self.near))
+        d, _ = self._tree[0].query(points, distance_upper_bound=radius_m)
+        return bool(np.any(np.isfinite(d)))
 
 
 @dataclass
@@ -414,7 +428,7 @@ class RoutePlanner:
         leg = np.repeat(np.arange(len(n)), n)
         i = np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n) + 1
         along = legs[:-1][leg] + d[leg] * (i / n[leg])[:, None]
-        near = cKDTree(np.concatenate([legs[:1], along, pts]))
+        near = np.concatenate([legs[:1], along, pts])
         return RouteBasis(self._codes(obs), flat, cost, (int(ix[0]), int(iy[0])), static, near, fallback)
 
     def judge(self, route: Route, obstacles: np.ndarray | None) -> str:
@@ -441,8 +455,7 @@ class RoutePlanner:
         codes, _ = self._snap(obstacles)
         added = np.setdiff1d(codes, basis.codes, assume_unique=True)
         if len(added):
-            d, _ = basis.near.query(self._decode(added), distance_upper_bound=self.touch_m)
-            if np.any(np.isfinite(d)):
+            if basis.touches(self._decode(added), self.touch_m):
                 return "changed"
         gone = np.setdiff1d(basis.codes, codes, assume_unique=True)
         if not len(gone):

@@ -175,7 +175,7 @@ def _judge_by_tree(planner: RoutePlanner, route: Route, obstacles: np.ndarray) -
     codes = planner._codes(planner._obstacles(obstacles))
     added = np.setdiff1d(codes, basis.codes, assume_unique=True)
     if len(added):
-        d, _ = basis.near.query(planner._decode(added), distance_upper_bound=planner.touch_m)
+        d, _ = cKDTree(basis.near).query(planner._decode(added), distance_upper_bound=planner.touch_m)
         if np.any(np.isfinite(d)):
             return "changed"
     gone = np.setdiff1d(basis.codes, codes, assume_unique=True)
@@ -224,7 +224,7 @@ def test_the_skip_rule_judges_as_it_did_with_the_k_d_tree() -> None:
         if route is None:
             continue
         samples = _along_leg_by_leg(planner, route.points)
-        assert route.basis.near.data[: len(samples)].tobytes() == samples.tobytes()
+        assert route.basis.near[: len(samples)].tobytes() == samples.tobytes()
         keep = np.ones(len(before), dtype=bool)
         if k % 4 == 1:
             keep[: len(bend)] = False
