@@ -169,9 +169,19 @@ def _words_struct(n: int) -> struct.Struct:
     return layout
 
 
+def _read_response_body(frame: ReadResponse) -> bytes:
+    if frame.function not in _READS:
+        raise FrameError(f"a read response uses function 0x03 or 0x04, got {frame.function!r}")
+    _check_values(frame.values, MAX_READ_COUNT)
+    n = len(frame.values)
+    return _read_response_struct(n).pack(frame.address, frame.function, 2 * n, *frame.values)
+
+
 def encode(frame: Frame) -> bytes:
     """The wire bytes of `frame`, CRC included. Raises FrameError for a frame the protocol cannot carry."""
     _check_u8("address", frame.address)
+    if frame.__class__ is ReadResponse:  # a board's most frequent answer, tested first
+        return with_crc(_read_response_body(frame))
     if isinstance(frame, ReadRequest):
         if frame.function not in _READS:
             raise FrameError(f"a read uses function 0x03 or 0x04, got {frame.function!r}")
@@ -194,11 +204,7 @@ def encode(frame: Frame) -> bytes:
         if len(body) + 2 > MAX_FRAME:
             raise FrameError(f"frame longer than {MAX_FRAME} bytes")
     elif isinstance(frame, ReadResponse):
-        if frame.function not in _READS:
-            raise FrameError(f"a read response uses function 0x03 or 0x04, got {frame.function!r}")
-        _check_values(frame.values, MAX_READ_COUNT)
-        n = len(frame.values)
-        body = _read_response_struct(n).pack(frame.address, frame.function, 2 * n, *frame.values)
+        body = _read_response_body(frame)
     elif isinstance(frame, WriteMultipleResponse):
         _check_u16("start", frame.start)
         if not isinstance(frame.count, int) or not 1 <= frame.count <= MAX_WRITE_COUNT:

@@ -113,6 +113,7 @@ class Cb405Firmware(RegisterBoard):
         self._fault = False
         self._joy = (0, 0)
         self._sampled: tuple[object, ...] | None = None  # the plant inputs _sample last applied
+        self._sampled_version: int | None = None  # the plant's inputs_version when they were read
         # next_event_time() while the wheels are at their targets: it changes only when the state does
         # (a write, a reset, new plant inputs, the watchdog tripping), each of which forgets it.
         self._next_s: float | None = None
@@ -224,6 +225,11 @@ class Cb405Firmware(RegisterBoard):
         it, and both forget the inputs applied), so unchanged inputs return early.
         """
         plant = self.plant
+        # A plant that counts its input changes (the World) lets unchanged inputs be seen without reading them.
+        version = getattr(plant, "inputs_version", None)
+        if version is not None and version == self._sampled_version and self._sampled is not None:
+            return
+        self._sampled_version = version
         inputs = (plant.estop_pressed(), plant.motor_fault(), plant.joystick())
         if inputs == self._sampled:
             return
@@ -249,12 +255,14 @@ class Cb405Firmware(RegisterBoard):
         if out[0] == targets[0] and out[1] == targets[1]:
             return  # at the targets: nothing ramps
         step = self._holding["ACCEL_LIMIT"] * dt
-        for i, target in enumerate(targets):
-            diff = target - self._out_mm_s[i]
-            if abs(diff) <= step + _SNAP_MM_S:
-                self._out_mm_s[i] = target
+        snap = step + _SNAP_MM_S
+        for i in (0, 1):
+            target = targets[i]
+            diff = target - out[i]
+            if abs(diff) <= snap:
+                out[i] = target
             else:
-                self._out_mm_s[i] += math.copysign(step, diff)
+                out[i] += math.copysign(step, diff)
 
     def _target_now(self) -> tuple[float, float]:
         mode = self._mode

@@ -262,17 +262,17 @@ class Emulator:
         now = clock.now()
         if t < now:
             return
-        cb405, pic, lines, schedule = self._cb405, self._pic, self._line_list, self.schedule
-        line_a, line_b = lines
-        # the methods asked at every instant, bound once
-        board_event_a, board_event_b = line_a.next_board_event_time, line_b.next_board_event_time
-        cb405_event, pic_event, schedule_next = cb405.next_event_time, pic.next_event_time, schedule.next_time
-        wait_until = clock.wait_until if clock.realtime else None
-        move_world = self._move_world_to
+        cb405, pic, schedule = self._cb405, self._pic, self.schedule
+        line_a, line_b = self._line_list
+        realtime = clock.realtime
         repeats = 0
+        # The next instant each part acts. The lines' and the schedule's change only when they run (or
+        # bytes are written, between calls), so a round that runs neither keeps them.
+        t_lines = min(line_a.next_board_event_time(), line_b.next_board_event_time(), schedule.next_time())
         while True:
-            t_other = min(board_event_a(), board_event_b(), cb405_event(), schedule_next())
-            t_pic = pic_event()
+            t_cb405 = cb405.next_event_time()
+            t_other = t_lines if t_lines < t_cb405 else t_cb405
+            t_pic = pic.next_event_time()
             t_event = t_pic if t_pic < t_other else t_other
             t_next = t_event if t_event < t else t
             if t_next < now:
@@ -280,15 +280,15 @@ class Emulator:
             repeats = repeats + 1 if t_next == now else 0
             if repeats > _MAX_EVENTS_AT_ONE_INSTANT:
                 raise EmulatorError(f"emulator: components keep asking to run at t = {now!r} s")
-            if wait_until is not None:
-                wait_until(t_next)
+            if realtime:
+                clock.wait_until(t_next)
             if t_event > t_next:
                 # nothing is due: only bytes move (they change nothing outside their line)
                 clock.advance_to(t_next)
                 line_a.advance(t_next)
                 line_b.advance(t_next)
                 return
-            move_world(t_next)
+            self._move_world_to(t_next)
             if t_pic < t_other and t_next < t:
                 # Only a ranging ends here: the CB405 is already at t_next (the world's last step took it
                 # there), no event is due, and the lines' bytes can wait for the next advance (their
@@ -312,6 +312,7 @@ class Emulator:
             now = t_next
             if t_next >= t:
                 return
+            t_lines = min(line_a.next_board_event_time(), line_b.next_board_event_time(), schedule.next_time())
 
     def _move_world_to(self, t: float) -> None:
         """Physics from the world's time to `t`, in steps short enough for ramps and collision checks.

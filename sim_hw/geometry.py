@@ -205,7 +205,7 @@ def cone_echoes(
     if has_segments:
         # Both ends of every reflector relative to each apex, as (K, 2, R) rows of
         # x and y, and both cone tests at both ends by one (stacked) product each.
-        apex = np.array([[[cone[0]], [cone[1]]] for cone in cones])
+        apex = np.array([cone[:2] for cone in cones]).reshape(k, 2, 1)
         tests = np.array([[[row[6], row[7]], [row[8], row[9]]] for row in rows])
         e1 = surfaces.p1 - apex
         s1 = tests @ e1  # [:, 0] left test, [:, 1] right test at p1
@@ -215,10 +215,13 @@ def cone_echoes(
         # With both ends outside the same boundary the "crossing" lies
         # outside [0, 1] (or is the negative test value itself when it is the
         # same at both ends, e.g. an edge point), so that lo > hi.
+        # A bool mask times (or plus) a float array is a slow mixed-type loop: np.where gives the
+        # same bits (mask * x is x or 0.0 * x; x + mask is 1.0 where x is 0, x elsewhere).
         span = s1 - s2
-        crossing = s1 / (span + (span == 0.0))
-        enter = (s1 < 0.0) * crossing
-        leave = 1.0 - (s2 < 0.0) * (1.0 - crossing)
+        crossing = s1 / np.where(span == 0.0, 1.0, span)
+        enter = np.where(s1 < 0.0, crossing, 0.0 * crossing)
+        rest = 1.0 - crossing
+        leave = 1.0 - np.where(s2 < 0.0, rest, 0.0 * rest)
         lo = np.fmax(np.fmax(enter[:, 0], enter[:, 1]), 0.0)
         hi = np.fmin(np.fmin(leave[:, 0], leave[:, 1]), 1.0)
         dx, dy = surfaces.dx, surfaces.dy
@@ -236,7 +239,7 @@ def cone_echoes(
         if edge_echoes:
             specular |= surfaces.diffuse
         in_cone = lo <= hi
-        range2 = np.array([[row[10]] for row in rows])
+        range2 = np.array([row[10] for row in rows])[:, None]
         heard = in_cone & (dist2 <= range2) & specular
         seg_d_all = np.where(heard, dist2, np.inf)
     circ = surfaces.circles
@@ -374,7 +377,7 @@ def _first_echoes(
             dx, dy = surfaces.dx[:n], surfaces.dy[:n]
             denom = px * dy - py * dx  # as in _hidden, row by row
             flat = denom == 0.0
-            denom = denom + flat
+            denom = np.where(flat, 1.0, denom)  # denom + flat, the same bits
             t = (ex * dy - ey * dx) / denom
             u = (ex * py - ey * px) / denom
             crossing = (t > 1e-9) & (t < 1.0 - 1e-9) & (u >= 0.0) & (u <= 1.0) & ~flat
@@ -422,7 +425,7 @@ def _hidden(
         dx, dy = surfaces.dx[:n], surfaces.dy[:n]
         denom = qx * dy - qy * dx  # cross(q, d); 0 for a segment parallel to the ray
         flat = denom == 0.0
-        denom = denom + flat
+        denom = np.where(flat, 1.0, denom)  # 1 where parallel (denom + flat, the same bits)
         t = (ex * dy - ey * dx) / denom  # along the ray, 1 = at q
         u = (ex * qy - ey * qx) / denom  # along the segment
         crossing = (t > 1e-9) & (t < 1.0 - 1e-9) & (u >= 0.0) & (u <= 1.0) & ~flat

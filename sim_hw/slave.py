@@ -106,6 +106,9 @@ class ModbusSlave:
         self.crc_errors = 0  # frames dropped for a bad CRC
         self.ignored = 0  # good frames for another address (or broadcast)
         self.exceptions = 0  # exception responses sent
+        # Requests decoded from the bytes that carried them (a master polls with the same bytes every
+        # cycle; a decoded request is a frozen dataclass, so one object serves every time).
+        self._decoded: dict[bytes, Request] = {}
 
     def on_frame(self, raw: bytes, t: float, *, crc_checked: bool = False) -> bytes | None:
         """The reply to one framed request heard at time `t`, or None for silence. `crc_checked`: the
@@ -118,7 +121,8 @@ class ModbusSlave:
             return None
         self.requests += 1
         try:
-            request = decode_request(raw, crc_checked=True)  # checked above or by the caller's decoder
+            key = raw if raw.__class__ is bytes else bytes(raw)
+            request = self._decoded.get(key) or self._decode(key)
         except ModbusException as refusal:
             self.board.advance(t)
             self.exceptions += 1
@@ -135,3 +139,10 @@ class ModbusSlave:
         if isinstance(response, ExceptionResponse):
             self.exceptions += 1
         return encode(response)
+
+    def _decode(self, raw: bytes) -> Request:
+        request = decode_request(raw, crc_checked=True)  # checked in on_frame or by the caller's decoder
+        if len(self._decoded) >= 64:  # the few requests a master repeats; a stream of new ones starts over
+            self._decoded.clear()
+        self._decoded[raw] = request
+        return request

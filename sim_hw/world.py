@@ -77,6 +77,9 @@ class World:
         self._joystick = (0.0, 0.0)
         self._estop = False
         self._motor_fault = False
+        # +1 at every change of the joystick, the e-stop or the motor fault (the CB405's inputs): a board
+        # that sampled them at this count need not read them again
+        self.inputs_version = 0
         self._battery_mv = DEFAULT_BATTERY_MV
         self._bus_fault = False
         self.collided: str | None = None
@@ -183,14 +186,17 @@ class World:
         if not (math.isfinite(x) and math.isfinite(y)):
             raise ValueError(f"joystick deflection must be finite, got ({x}, {y})")
         self._joystick = (min(1.0, max(-1.0, x)), min(1.0, max(-1.0, y)))
+        self.inputs_version += 1
 
     def set_estop(self, pressed: bool) -> None:
         """Press or release the emergency stop."""
         self._estop = bool(pressed)
+        self.inputs_version += 1
 
     def set_motor_fault(self, fault: bool) -> None:
         """Raise or clear the power module's fault."""
         self._motor_fault = bool(fault)
+        self.inputs_version += 1
 
     def set_battery_mv(self, mv: int) -> None:
         """Set the battery voltage, mV (0..65535)."""
