@@ -69,6 +69,11 @@ def check_identity(link: BoardLink, board_id: int, fw_version: int, want_id: int
     return BoardIdentity(board_id, fw_version)
 
 
+# The two polls, made once: the same (frozen) request every cycle, so its link encodes it once.
+_CB405_INPUTS_REQUEST = read_cb405_inputs_request()
+_PIC_INPUTS_REQUEST = read_pic_inputs_request()
+
+
 def _write_holding(address: int, start: int, values: list[int]) -> WriteMultipleRequest:
     return WriteMultipleRequest(address, start, tuple(values))
 
@@ -82,7 +87,7 @@ class Cb405Client:
     # requests and decoders, for transact_all
     @staticmethod
     def inputs_request() -> ReadRequest:
-        return read_cb405_inputs_request()
+        return _CB405_INPUTS_REQUEST
 
     def decode_inputs(self, response: Any) -> Cb405Inputs:
         return decode_cb405_inputs(_values(response, "CB405 inputs", self.link))
@@ -139,7 +144,7 @@ class PicClient:
 
     @staticmethod
     def inputs_request() -> ReadRequest:
-        return read_pic_inputs_request()
+        return _PIC_INPUTS_REQUEST
 
     def decode_inputs(self, response: Any) -> PicInputs:
         return decode_pic_inputs(_values(response, "PIC inputs", self.link))

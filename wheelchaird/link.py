@@ -166,6 +166,8 @@ class BoardLink:
         self.silence_s = 3.5 * self.char_s if baudrate <= 19200 else 1.75e-3
         self._port: Any = None
         self._last_retried = False
+        self._encoded: tuple[object, bytes] | None = None  # the last request sent and its bytes
+        self._decoder = ResponseDecoder()  # one for every attempt, reset at its start
         if open_now:
             self.open()
 
@@ -257,7 +259,16 @@ class BoardLink:
 
     def exchange_s(self, request: object) -> float:
         """Wire time of `request` and its normal reply, end to end (without the board's turnaround)."""
-        return (len(encode(request)) + expected_reply_bytes(request)) * self.char_s
+        return (len(self._encode(request)) + expected_reply_bytes(request)) * self.char_s
+
+    def _encode(self, request: object) -> bytes:
+        """encode(request), kept for the same request object (a poll sends one every cycle; frames are frozen)."""
+        last = self._encoded
+        if last is not None and last[0] is request:
+            return last[1]
+        raw = encode(request)
+        self._encoded = (request, raw)
+        return raw
 
     def transact(self, request: object) -> Any:
         """One request, its reply (retrying timeouts and garbled replies); raises a LinkError."""
@@ -270,7 +281,7 @@ class BoardLink:
         """Write one attempt of `request` (stale input dropped first); its deadline is at most `budget_end_s`."""
         if self._port is None:
             raise LinkLost(self.name, f"port {self.url} is not open (reopen() it)")
-        raw = encode(request)
+        raw = self._encode(request)
         try:
             self._port.reset_input_buffer()
             self._port.write(raw)
@@ -286,7 +297,8 @@ class BoardLink:
         port = self._port
         if port is None:
             raise LinkLost(self.name, f"port {self.url} is not open (reopen() it)")
-        decoder = ResponseDecoder()
+        decoder = self._decoder
+        decoder.reset()  # what an earlier attempt left is not this reply
         expected = expected_reply_bytes(attempt.request)
         received = 0  # bytes since the request that may still be its reply
         crc_before = decoder.crc_errors
