@@ -205,7 +205,7 @@ def cone_echoes(
     if has_segments:
         # Both ends of every reflector relative to each apex, as (K, 2, R) rows of
         # x and y, and both cone tests at both ends by one (stacked) product each.
-        apex = np.array([cone[:2] for cone in cones]).reshape(k, 2, 1)
+        apex = np.array([[[cone[0]], [cone[1]]] for cone in cones])
         tests = np.array([[[row[6], row[7]], [row[8], row[9]]] for row in rows])
         e1 = surfaces.p1 - apex
         s1 = tests @ e1  # [:, 0] left test, [:, 1] right test at p1
@@ -215,13 +215,10 @@ def cone_echoes(
         # With both ends outside the same boundary the "crossing" lies
         # outside [0, 1] (or is the negative test value itself when it is the
         # same at both ends, e.g. an edge point), so that lo > hi.
-        # A bool mask times (or plus) a float array is a slow mixed-type loop: np.where gives the
-        # same bits (mask * x is x or 0.0 * x; x + mask is 1.0 where x is 0, x elsewhere).
         span = s1 - s2
-        crossing = s1 / np.where(span == 0.0, 1.0, span)
-        enter = np.where(s1 < 0.0, crossing, 0.0 * crossing)
-        rest = 1.0 - crossing
-        leave = 1.0 - np.where(s2 < 0.0, rest, 0.0 * rest)
+        crossing = s1 / (span + (span == 0.0))
+        enter = (s1 < 0.0) * crossing
+        leave = 1.0 - (s2 < 0.0) * (1.0 - crossing)
         lo = np.fmax(np.fmax(enter[:, 0], enter[:, 1]), 0.0)
         hi = np.fmin(np.fmin(leave[:, 0], leave[:, 1]), 1.0)
         dx, dy = surfaces.dx, surfaces.dy
@@ -239,7 +236,7 @@ def cone_echoes(
         if edge_echoes:
             specular |= surfaces.diffuse
         in_cone = lo <= hi
-        range2 = np.array([row[10] for row in rows])[:, None]
+        range2 = np.array([[row[10]] for row in rows])
         heard = in_cone & (dist2 <= range2) & specular
         seg_d_all = np.where(heard, dist2, np.inf)
     circ = surfaces.circles
@@ -288,23 +285,10 @@ def cone_echoes(
     # not a candidate any more (silent, or itself hidden and dropped): a live
     # candidate nearer would have been taken first. That gate spares the
     # crossing test in the common case.
-    # Without circles, every cone's first candidate (the nearest heard reflector) is judged in one pass
-    # of (cones x segments) arrays: the same elementwise operations as _hidden's for each cone alone.
-    # Only a cone whose first candidate is hidden goes on to the loop below.
-    first: list[Echo | None] | None = None
-    if has_segments and not has_circles:
-        first = _first_echoes(surfaces, seg_d_all, in_cone, dist2, ex1, ey1, qx, qy, perp2)
     echoes: list[Echo | None] = []
     for i, (apex_x, apex_y, *_) in enumerate(cones):
-        if first is not None:
-            echo = first[i]
-            if echo is not _HIDDEN:
-                echoes.append(echo)
-                continue
         if has_segments:
             seg_d, cone_in, cone_d2, cone_ex, cone_ey = seg_d_all[i], in_cone[i], dist2[i], ex1[i], ey1[i]
-            if first is not None:  # its first candidate was hidden: on to the next
-                seg_d[int(seg_d.argmin())] = math.inf
         if has_circles:
             circ_d, ux, uy, cos_inc = circ_d_all[i], ux_all[i], uy_all[i], cos_inc_all[i]
         while True:
@@ -341,66 +325,6 @@ def cone_echoes(
     return echoes
 
 
-# A cone's first candidate was hidden (a marker in _first_echoes' answer).
-_HIDDEN: Echo = Echo(math.nan, "", math.nan)
-
-
-def _first_echoes(
-    surfaces: Surfaces,
-    seg_d_all: np.ndarray,
-    in_cone: np.ndarray,
-    dist2: np.ndarray,
-    ex1: np.ndarray,
-    ey1: np.ndarray,
-    qx: np.ndarray,
-    qy: np.ndarray,
-    perp2: np.ndarray,
-) -> list[Echo | None]:
-    """For each cone (a row of the (cones, reflectors) arrays of cone_echoes, no circles): None when no
-    reflector is heard, the echo of the nearest one when nothing hides it, else _HIDDEN. Bit for bit what
-    cone_echoes' loop and _hidden find for that cone's first candidate (each row's argmin, blockers and
-    crossing test are the same elementwise operations, on a column of the cones' values)."""
-    k = len(seg_d_all)
-    rows = np.arange(k)
-    i_first = seg_d_all.argmin(axis=1)
-    d_first = seg_d_all[rows, i_first]
-    hidden = np.zeros(k, dtype=bool)
-    n = len(surfaces.segments)
-    if n:
-        blockers = in_cone[:, :n] & (dist2[:, :n] < d_first[:, None]) & (seg_d_all[:, :n] == math.inf)
-        gated = np.flatnonzero(blockers.any(axis=1) & (d_first != math.inf))
-        if len(gated):
-            own = i_first[gated]
-            px = qx[gated, own][:, None]
-            py = qy[gated, own][:, None]
-            ex, ey = ex1[gated, :n], ey1[gated, :n]
-            dx, dy = surfaces.dx[:n], surfaces.dy[:n]
-            denom = px * dy - py * dx  # as in _hidden, row by row
-            flat = denom == 0.0
-            denom = np.where(flat, 1.0, denom)  # denom + flat, the same bits
-            t = (ex * dy - ey * dx) / denom
-            u = (ex * py - ey * px) / denom
-            crossing = (t > 1e-9) & (t < 1.0 - 1e-9) & (u >= 0.0) & (u <= 1.0) & ~flat
-            segment = own < n
-            crossing[np.flatnonzero(segment), own[segment]] = False
-            hidden[gated] = crossing.any(axis=1)
-    out: list[Echo | None] = []
-    diffuse, names = surfaces.diffuse, surfaces.reflector_names
-    for i in range(k):
-        d_seg = d_first[i]
-        if d_seg == math.inf:
-            out.append(None)
-        elif hidden[i]:
-            out.append(_HIDDEN)
-        else:
-            i_seg = int(i_first[i])
-            inc = 0.0
-            if d_seg > 0 and not diffuse[i_seg]:
-                inc = math.acos(min(1.0, math.sqrt(float(perp2[i, i_seg] / d_seg))))
-            out.append(Echo(math.sqrt(float(d_seg)), names[i_seg], inc))
-    return out
-
-
 def _hidden(
     surfaces: Surfaces,
     ex1: np.ndarray | None,
@@ -425,7 +349,7 @@ def _hidden(
         dx, dy = surfaces.dx[:n], surfaces.dy[:n]
         denom = qx * dy - qy * dx  # cross(q, d); 0 for a segment parallel to the ray
         flat = denom == 0.0
-        denom = np.where(flat, 1.0, denom)  # 1 where parallel (denom + flat, the same bits)
+        denom = denom + flat
         t = (ex * dy - ey * dx) / denom  # along the ray, 1 = at q
         u = (ex * qy - ey * qx) / denom  # along the segment
         crossing = (t > 1e-9) & (t < 1.0 - 1e-9) & (u >= 0.0) & (u <= 1.0) & ~flat

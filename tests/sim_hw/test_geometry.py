@@ -281,24 +281,6 @@ def test_cones_in_one_batch_answer_bit_for_bit_as_each_cone_alone(
     assert batch == alone  # Echo is a dataclass: range, name and incidence compared exactly
 
 
-@settings(max_examples=200, deadline=None)
-@given(
-    segs=st.lists(st.tuples(coord, coord, coord, coord), max_size=10),
-    cones=st.lists(cone, min_size=1, max_size=7),
-    specular=st.sampled_from([0.5, 0.7, math.pi / 2]),
-    edges=st.booleans(),
-)
-def test_the_first_candidates_judged_together_answer_as_the_cone_by_cone_loop(
-    segs: list, cones: list, specular: float, edges: bool
-) -> None:
-    # Without circles the nearest candidate of every cone is judged in one pass; a circle far beyond any
-    # range (never heard, never in the way) sends the same query through the loop, one cone at a time.
-    segments = [((a, b), (c, d), f"s{i}") for i, (a, b, c, d) in enumerate(segs) if math.hypot(a - c, b - d) > 0.05]
-    together = cone_echoes(build_surfaces(segments), cones, specular, edges)
-    looped = cone_echoes(build_surfaces(segments, [(1e4, 1e4, 0.1, "far")]), cones, specular, edges)
-    assert together == looped
-
-
 def test_a_batch_of_cones_hears_each_its_own_wall() -> None:
     surfaces = build_surfaces([wall(2.0, -5.0, 2.0, 5.0, "east"), wall(-5.0, 1.5, 5.0, 1.5, "north")])
     east, north, none = cone_echoes(
