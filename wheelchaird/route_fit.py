@@ -90,13 +90,15 @@ class FootprintCheck:
     def _bilinear(self, clear: np.ndarray, xy: np.ndarray) -> np.ndarray:
         g = self.grid
         f = (xy - g.origin) / g.cell_m
-        fx = np.clip(f[:, 0], 0.0, g.nx - 1.000001)
-        fy = np.clip(f[:, 1], 0.0, g.ny - 1.000001)
+        fx = np.minimum(np.maximum(f[:, 0], 0.0), g.nx - 1.000001)  # np.clip's arithmetic, without its wrapper
+        fy = np.minimum(np.maximum(f[:, 1], 0.0), g.ny - 1.000001)
         x0 = fx.astype(int)
         y0 = fy.astype(int)
         tx, ty = fx - x0, fy - y0
-        c00, c10 = clear[y0, x0], clear[y0, x0 + 1]
-        c01, c11 = clear[y0 + 1, x0], clear[y0 + 1, x0 + 1]
+        flat = clear.ravel()
+        i00 = y0 * g.nx + x0
+        c00, c10 = flat[i00], flat[i00 + 1]
+        c01, c11 = flat[i00 + g.nx], flat[i00 + g.nx + 1]
         return (c00 * (1 - tx) + c10 * tx) * (1 - ty) + (c01 * (1 - tx) + c11 * tx) * ty
 
     def _exact(self, xy: np.ndarray, obstacles: np.ndarray | None, obstacle_radius_m: float) -> np.ndarray:
@@ -126,8 +128,10 @@ class FootprintCheck:
         if not len(poses):
             return None
         c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
-        xy = np.stack([poses[:, 0:1] + c[:, None] * self.body_x[None, :],
-                       poses[:, 1:2] + s[:, None] * self.body_x[None, :]], axis=2).reshape(-1, 2)
+        xy = np.empty((len(poses), len(self.body_x), 2))
+        np.add(poses[:, 0:1], c[:, None] * self.body_x[None, :], out=xy[:, :, 0])
+        np.add(poses[:, 1:2], s[:, None] * self.body_x[None, :], out=xy[:, :, 1])
+        xy = xy.reshape(-1, 2)
         need = self.radius + self.margin
         approx = self._bilinear(clear, xy)
         bad = approx < need

@@ -346,3 +346,49 @@ def test_a_fields_paths_read_after_others_are_those_walked_cell_by_cell() -> Non
         assert got == want, cell
         if got is not None:
             got.append(-1)  # what a caller does with its list is no business of the field's
+
+
+def _first_misfit_2d(check: FootprintCheck, points: np.ndarray, clear: np.ndarray, obstacles: np.ndarray | None,
+                     radius_m: float) -> float | None:
+    """`FootprintCheck.first_misfit` as it was: np.stack of the disc centres, np.clip and 2-D reads."""
+    poses, arcs = check.poses(points)
+    total = arcs[-1] if len(arcs) else 0.0
+    keep = (arcs >= min(check.skip_m, total)) & (arcs <= max(total - check.skip_m, 0.0))
+    poses, arcs = poses[keep], arcs[keep]
+    if not len(poses):
+        return None
+    c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
+    xy = np.stack([poses[:, 0:1] + c[:, None] * check.body_x[None, :],
+                   poses[:, 1:2] + s[:, None] * check.body_x[None, :]], axis=2).reshape(-1, 2)
+    g = check.grid
+    f = (xy - g.origin) / g.cell_m
+    fx, fy = np.clip(f[:, 0], 0.0, g.nx - 1.000001), np.clip(f[:, 1], 0.0, g.ny - 1.000001)
+    x0, y0 = fx.astype(int), fy.astype(int)
+    tx, ty = fx - x0, fy - y0
+    approx = (clear[y0, x0] * (1 - tx) + clear[y0, x0 + 1] * tx) * (1 - ty) + (
+        clear[y0 + 1, x0] * (1 - tx) + clear[y0 + 1, x0 + 1] * tx) * ty
+    need = check.radius + check.margin
+    bad = approx < need
+    unsure = (approx < need + g.cell_m) & (approx > 0.0)
+    if np.any(unsure):
+        idx = np.nonzero(unsure)[0]
+        bad[idx] = check._exact(xy[idx], obstacles, radius_m) < need
+    per_pose = bad.reshape(len(poses), len(check.body_x)).any(axis=1)
+    return float(arcs[int(np.argmax(per_pose))]) if np.any(per_pose) else None
+
+
+def test_the_rectangle_check_reads_the_grid_as_it_did() -> None:
+    """Random routes through the door and round echoes, off the grid's edge too: the first misfit is
+    the one the 2-D reads gave, and both fitting and misfitting routes occur."""
+    planner = RoutePlanner(ROOM, [])
+    rng = np.random.default_rng(17)
+    seen = {"fits": 0, "misfit": 0}
+    for k in range(150):
+        pts = rng.uniform([-1.5, -1.5], [9.5, 7.5], (int(rng.integers(2, 7)), 2)) if k % 5 == 0 else \
+            np.vstack([rng.uniform([0.8, 0.8], [3.2, 5.2]), [3.2, 3.0], [4.8, 3.0], rng.uniform([5.0, 0.8], [7.2, 5.2])])
+        echoes = rng.uniform([0.5, 0.5], [7.5, 5.5], (int(rng.integers(0, 12)), 2)) if k % 2 else None
+        clear, obs = planner.clearance(echoes), planner._obstacles(echoes)
+        got = planner.fit.first_misfit(pts, clear, obs, planner.settings.obstacle_radius_m)
+        assert got == _first_misfit_2d(planner.fit, pts, clear, obs, planner.settings.obstacle_radius_m), f"case {k}"
+        seen["fits" if got is None else "misfit"] += 1
+    assert min(seen.values()) > 0, seen
