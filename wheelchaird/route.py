@@ -264,7 +264,7 @@ class RoutePlanner:
     def _factor(self, clear: np.ndarray) -> np.ndarray:
         """The cost factor of entering each cell."""
         s = self.settings
-        factor = 1.0 + s.weight * np.clip((s.prefer_m - clear) / s.prefer_m, 0.0, 1.0)
+        factor = 1.0 + s.weight * np.minimum(np.maximum((s.prefer_m - clear) / s.prefer_m, 0.0), 1.0)  # np.clip
         factor = np.where(clear < s.hard_m, s.blocked_cost, factor)
         # A wall (zero thickness) between two neighbouring cell centres passes within half
         # a diagonal of one of them: such cells are never entered.
