@@ -487,11 +487,12 @@ class RoutePlanner:
         line = np.repeat(np.arange(len(ends)), n)
         first = np.concatenate([[0], np.cumsum(n)[:-1]])
         t = (np.arange(int(n.sum())) - first[line]) / (n - 1)[line]
-        xy = p0 + t[:, None] * span[line]
-        c = np.rint((xy - self.origin) / self.settings.cell_m).astype(int)
-        np.maximum(c, 0, out=c)
-        np.minimum(c, [self.nx - 1, self.ny - 1], out=c)
-        cells = c[:, 1] * self.nx + c[:, 0]
+        # x and y apart: the arithmetic of p0 + t (end - p0) as an (n, 2) array, faster
+        cx = np.rint((p0[0] + t * span[line, 0] - self.origin[0]) / self.settings.cell_m).astype(int)
+        cy = np.rint((p0[1] + t * span[line, 1] - self.origin[1]) / self.settings.cell_m).astype(int)
+        np.minimum(np.maximum(cx, 0, out=cx), self.nx - 1, out=cx)
+        np.minimum(np.maximum(cy, 0, out=cy), self.ny - 1, out=cy)
+        cells = cy * self.nx + cx
         if read is not None:
             read.append(cells)
         ok = clear.ravel()[cells] >= (need - 1e-9)[line]

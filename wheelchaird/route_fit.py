@@ -87,11 +87,11 @@ class FootprintCheck:
         end = np.array([[pts[-1][0], pts[-1][1], h[-1]]])
         return np.concatenate([rows, end]), np.concatenate([arcs, s0[-1:]])
 
-    def _bilinear(self, clear: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    def _bilinear(self, clear: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """The clearance at points (x, y), bilinear between the four cell centres round each."""
         g = self.grid
-        f = (xy - g.origin) / g.cell_m
-        fx = np.minimum(np.maximum(f[:, 0], 0.0), g.nx - 1.000001)  # np.clip's arithmetic, without its wrapper
-        fy = np.minimum(np.maximum(f[:, 1], 0.0), g.ny - 1.000001)
+        fx = np.minimum(np.maximum((x - g.origin[0]) / g.cell_m, 0.0), g.nx - 1.000001)  # np.clip's arithmetic
+        fy = np.minimum(np.maximum((y - g.origin[1]) / g.cell_m, 0.0), g.ny - 1.000001)
         x0 = fx.astype(int)
         y0 = fy.astype(int)
         tx, ty = fx - x0, fy - y0
@@ -128,17 +128,16 @@ class FootprintCheck:
         if not len(poses):
             return None
         c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
-        xy = np.empty((len(poses), len(self.body_x), 2))
-        np.add(poses[:, 0:1], c[:, None] * self.body_x[None, :], out=xy[:, :, 0])
-        np.add(poses[:, 1:2], s[:, None] * self.body_x[None, :], out=xy[:, :, 1])
-        xy = xy.reshape(-1, 2)
+        # the disc centres, pose by pose (x and y apart: the arithmetic of an (n, 2) array, faster)
+        x = (poses[:, 0:1] + c[:, None] * self.body_x[None, :]).ravel()
+        y = (poses[:, 1:2] + s[:, None] * self.body_x[None, :]).ravel()
         need = self.radius + self.margin
-        approx = self._bilinear(clear, xy)
+        approx = self._bilinear(clear, x, y)
         bad = approx < need
         unsure = (approx < need + self.grid.cell_m) & (approx > 0.0)
         if np.any(unsure):
             idx = np.nonzero(unsure)[0]
-            exact = self._exact(xy[idx], obstacles, obstacle_radius_m)
+            exact = self._exact(np.column_stack([x[idx], y[idx]]), obstacles, obstacle_radius_m)
             # a cell inside a polygon reads 0 on the grid: only those stay judged by the grid
             bad[idx] = exact < need
         per_pose = bad.reshape(len(poses), len(self.body_x)).any(axis=1)
