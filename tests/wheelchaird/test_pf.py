@@ -359,6 +359,26 @@ def test_kld_resampling_sizes_the_cloud_by_the_bins_of_the_particles_it_draws(ro
         assert params.min_particles <= want < params.max_particles  # neither bound decided it
 
 
+def test_a_cloud_set_larger_than_the_filter_draws_is_resampled_by_the_same_kld_count(room_table) -> None:
+    """KLD-sampling's counts are kept for as many bins as the filter's own largest cloud; a larger cloud
+    written from outside covers more bins and is counted as the formula says, not refused."""
+    params = PfParams(min_particles=50, max_particles=100)
+    pf = ParticleFilter(params, CHAIR, ROOM, table=room_table)
+    rng = np.random.default_rng(9)
+    pf.particles = np.column_stack([rng.uniform(0.5, 5.5, 400), rng.uniform(0.5, 3.5, 400),
+                                    rng.uniform(-3.0, 3.0, 400), np.ones((400, 3))])
+    pf.weights = np.full(400, 1.0 / 400)
+    cloud, twin = pf.particles.copy(), copy.deepcopy(pf.rng)
+    drawn = cloud[twin.permutation(low_variance_indices(pf.weights, params.max_particles, twin))]
+    bins = np.stack([np.floor(drawn[:, X] / params.kld_bin_xy_m), np.floor(drawn[:, Y] / params.kld_bin_xy_m),
+                     np.floor(((drawn[:, TH] + np.pi) % (2 * np.pi)) / params.kld_bin_theta_rad)], axis=1)
+    want = next((size for size in range(1, params.max_particles + 1)
+                 if size >= max(kld_count(len(np.unique(bins[:size], axis=0)), params.kld_error), params.min_particles)),
+                params.max_particles)
+    pf._resample()
+    assert pf.count == want
+
+
 def test_make_estimator_builds_the_filter_with_the_saved_calibration(tmp_path: Path) -> None:
     save_calibration(tmp_path, Calibration(1.02, 0.99, 1.01, 0.004, 0.004, 0.01))
     config = load_config(ROOT / "config" / "wheelchaird.toml")

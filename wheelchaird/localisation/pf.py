@@ -401,7 +401,10 @@ class ParticleFilter(Estimator):
         least = np.empty(bins + 1)
         least[0] = 1.0
         np.add(first, 1.0, out=least[1:])
-        np.maximum(least, self._need[: bins + 1], out=least)
+        need = self._need
+        if bins >= len(need):  # a cloud set from outside, larger than any the filter draws itself
+            need = np.maximum(kld_count(np.arange(bins + 1), p.kld_error), p.min_particles)
+        np.maximum(least, need[: bins + 1], out=least)
         last = np.empty(bins + 1)
         last[:bins] = first
         last[bins] = m
