@@ -440,7 +440,10 @@ def _segments_hit_box(start: np.ndarray, delta: np.ndarray, fp: Footprint) -> np
     q = np.concatenate([start + np.array([[fp.back], [fp.half_width]]), np.array([[fp.front], [fp.half_width]]) - start])
     parallel = p == 0
     ok = ~(parallel & (q < 0)).any(axis=0)
-    r = q / (p + parallel)
+    # A segment all but parallel to a slab (a subnormal p) gives an infinite bound: the limit,
+    # the same verdict as the parallel case, not an error.
+    with np.errstate(over="ignore"):
+        r = q / (p + parallel)
     lo = np.maximum(np.where(~parallel & (p < 0), r, -np.inf).max(axis=0), 0.0)
     hi = np.minimum(np.where(~parallel & (p > 0), r, np.inf).min(axis=0), 1.0)
     return ok & (lo <= hi)

@@ -318,7 +318,8 @@ def _clearance_one_end_and_slab_at_a_time(segments: list, fp: Footprint, pose: t
         for p, q in ((-dx, x1 + fp.back), (dx, fp.front - x1), (-dy, y1 + fp.half_width), (dy, fp.half_width - y1)):
             parallel = p == 0
             ok &= ~(parallel & (q < 0))
-            r = q / (p + parallel)
+            with np.errstate(over="ignore"):
+                r = q / (p + parallel)
             lo = np.where(~parallel & (p < 0), np.maximum(lo, r), lo)
             hi = np.where(~parallel & (p > 0), np.minimum(hi, r), hi)
         hit = ok & (lo <= hi)
@@ -339,3 +340,12 @@ def test_the_footprint_query_on_both_ends_and_all_slabs_at_once_is_bit_for_bit_t
     if not segments:
         return
     assert footprint_clearance(build_surfaces(segments), FP, pose) == _clearance_one_end_and_slab_at_a_time(segments, FP, pose)
+
+
+def test_a_segment_all_but_parallel_to_a_slab_is_judged_as_the_parallel_one() -> None:
+    # A heading of 2.2e-311 (subnormal) makes a wall's body-frame delta subnormal on one axis:
+    # its slab bound overflows to infinity, which is the limit, not an error (Hypothesis found it).
+    segments = [((-2.0, 0.0), (2.0, 0.0), "along"), ((0.5, -1.0), (0.5, 1.0), "across")]
+    for theta in (2.2e-311, 0.0):
+        assert footprint_clearance(build_surfaces(segments), FP, (0.0, 0.0, theta)) == (0.0, "along")
+        assert _clearance_one_end_and_slab_at_a_time(segments, FP, (0.0, 0.0, theta)) == (0.0, "along")
