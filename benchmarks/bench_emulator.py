@@ -90,9 +90,9 @@ class Recorder:
 
         for name in ("read", "write", "reset_input_buffer", "in_waiting"):
             self._wrap(Serial, name, board)
-        # the link sets a port's timeout before each read (pyserial reconfigures the port)
-        timeout = SerialBase.__dict__["timeout"]
-        self._saved.append((Serial, "timeout", None))
+        # the link sets a port's timeout before each read (the port's own property, else pyserial's)
+        timeout = Serial.__dict__.get("timeout") or SerialBase.__dict__["timeout"]
+        self._saved.append((Serial, "timeout", Serial.__dict__.get("timeout")))
         Serial.timeout = property(timeout.fget, self._logged("timeout=", board, timeout.fset))
         for name in ("now", "sleep_until"):
             self._wrap(EmulatorClock, name, none)

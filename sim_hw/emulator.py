@@ -242,11 +242,12 @@ class Emulator:
 
     def sync(self) -> float:
         """Real time: catch up with the wall clock. Lock-step: nothing. Returns now."""
-        if self.clock.realtime:
-            wall = self.clock.wall_now()
-            if wall > self.clock.now():
+        clock = self.clock
+        if clock.realtime:
+            wall = clock.wall_now()
+            if wall > clock.now():
                 self.advance_to(wall)
-        return self.clock.now()
+        return clock.now()
 
     def advance_to(self, t: float) -> None:
         """Run the world, the boards, the events and both lines up to `t`.
@@ -418,7 +419,7 @@ class Emulator:
     # ------------------------------------------------------------ the master's ports
     def port_write(self, board: str, data: bytes) -> int:
         """The master writes to `board`'s port now; SerialException while unplugged."""
-        line = self.line(board)
+        line = self.lines.get(board) or self.line(board)
         t = self.sync()
         if line.faults and line.unplugged(t):
             raise serial.SerialException(f"sim://{board}: unplugged")
@@ -430,7 +431,7 @@ class Emulator:
         Lock-step: time jumps; with no timeout the read ends when nothing more
         is on its way (so a lock-step read never hangs). Real time: waits.
         """
-        line = self.line(board)
+        line = self.lines.get(board) or self.line(board)
         now = self.sync()
         deadline = math.inf if timeout_s is None else now + max(0.0, timeout_s)
         stalls = 0  # rounds in a row that did not move time
@@ -461,7 +462,7 @@ class Emulator:
         return line.master_read(size)
 
     def port_in_waiting(self, board: str) -> int:
-        line = self.line(board)
+        line = self.lines.get(board) or self.line(board)
         t = self.sync()
         if line.faults and line.unplugged(t):
             raise serial.SerialException(f"sim://{board}: unplugged")
@@ -491,8 +492,10 @@ class EmulatorClock:
         self.emulator = emulator
 
     def now(self) -> float:
-        return self.emulator.sync()
+        clock = self.emulator.clock
+        return self.emulator.sync() if clock.realtime else clock.now()  # sync() is now() in lock-step
 
     def sleep_until(self, t: float) -> None:
-        if t > self.emulator.now():
-            self.emulator.advance_to(t)
+        emulator = self.emulator
+        if t > emulator.clock.now():
+            emulator.advance_to(t)

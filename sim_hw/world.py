@@ -217,7 +217,7 @@ class World:
 
     def sonar_ranging(self, channel: int, max_range_m: float) -> Ranging:
         """One ranging of sonar `channel` fired now, its geometry left until `.value()` is asked for."""
-        return self.sonars.ranging(channel, self.chair.pose, max_range_m)
+        return self.sonars.ranging(channel, self.chair._pose, max_range_m)  # chair.pose, without the property
 
     def resolve_rangings(self, rangings: Sequence[Ranging]) -> None:
         """Compute the pending rangings' values in one batch of cone queries (the PIC reading them all)."""
@@ -225,7 +225,8 @@ class World:
 
     def sensor_ok(self, channel: int) -> bool:
         """False when sonar `channel` is dead (the PIC reports 0xFFFF) or not fitted."""
-        return 0 <= channel < self.sensor_count and not self.sonars.dead[channel]
+        dead = self.sonars.dead  # one per sonar fitted (the chair's sensor list): sensor_count, without the property
+        return 0 <= channel < len(dead) and not dead[channel]
 
     def bus_fault(self) -> bool:
         """Whether the SRF08s' I2C bus is failing (the PIC raises STATUS.BUS_FAULT)."""

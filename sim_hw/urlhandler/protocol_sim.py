@@ -100,6 +100,23 @@ class Serial(SerialBase):
         except ValueError as exc:
             raise SerialException(f"{self.portstr}: {exc}") from exc
 
+    # A timeout is no line setting: SerialBase's setter would reconfigure the port at every read the link
+    # makes; this one checks the value the same way and only keeps it.
+    @property
+    def timeout(self) -> float | None:
+        return self._timeout
+
+    @timeout.setter
+    def timeout(self, timeout: float | None) -> None:
+        if timeout is not None:
+            try:
+                timeout + 1
+            except TypeError:
+                raise ValueError(f"Not a valid timeout: {timeout!r}") from None
+            if timeout < 0:
+                raise ValueError(f"Not a valid timeout: {timeout!r}")
+        self._timeout = timeout
+
     def from_url(self, url: str) -> str:
         parse_url(url)
         return url
