@@ -156,18 +156,21 @@ def test_echo_memory_remembers_and_forgets_as_the_plain_one(steps: list, x: floa
             assert new.sector_ranges(pose, sectors, body=new.points_body(pose)) == old.sector_ranges(pose, sectors)
 
 
+delay = st.one_of(st.floats(0.0, 1.5), st.sampled_from([0.0, 0.05, 0.0671, 0.1, 0.3, 1.0, 2.0, -0.1, math.nan, math.inf]))
+
+
 @settings(max_examples=400, deadline=None)
-@given(limits, speed, speed, speed, speed)
-def test_the_ramp_stays_within_its_reach(limits: GovernorSettings, pl: float, pr: float, l: float, r: float) -> None:
+@given(limits, speed, speed, speed, speed, delay)
+def test_the_ramp_stays_within_its_reach(limits: GovernorSettings, pl: float, pr: float, l: float, r: float,
+                                         delay_s: float) -> None:
     # ramp_contact skips the points beyond this reach (plus the footprint's): it must bound every pose
+    # of both ramps it tests, the one held for the command's delay and the one without it
     g = Governor(limits, FOOTPRINT, TRACK, SONARS)
     g.previous = (pl, pr)
-    poses = g.ramp_trajectory((l, r))
+    g.command_delay_s = delay_s
     reach = g._ramp_reach_m((l, r))
-    assert np.abs(poses[:, :2]).max() <= reach
-
-
-delay = st.one_of(st.floats(0.0, 1.5), st.sampled_from([0.0, 0.05, 0.0671, 0.1, 0.3, 1.0, 2.0, -0.1, math.nan, math.inf]))
+    for hold in (None, 0):
+        assert np.abs(g.ramp_trajectory((l, r), hold)[:, :2]).max() <= reach
 
 
 @settings(max_examples=400, deadline=None)

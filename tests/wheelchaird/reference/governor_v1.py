@@ -12,7 +12,7 @@ import math
 import numpy as np
 
 from wheelchaird import governor
-from wheelchaird.governor import _RAMP_DT_S, _RAMP_MAX_STEPS, _REACH_SLACK_M, _Path
+from wheelchaird.governor import _RAMP_DT_S, _RAMP_MAX_STEPS, _Path
 
 
 class Governor(governor.Governor):
@@ -85,11 +85,8 @@ class Governor(governor.Governor):
         widest = self.settings.lateral_margin_m
         # The margin all round here: the pose the walls are placed by is an estimate.
         reach = math.hypot(max(abs(fp.front_x + widest), abs(fp.back_x - widest)), fp.width / 2.0 + widest)
-        # only points the footprint can reach at all are worth the ramp (NaN is not near)
-        if self.settings.max_accel_m_s2 > 0.0:
-            bound = self._ramp_reach_m(command) + reach + _REACH_SLACK_M
-            if not ((np.abs(points[:, 0]) <= bound) & (np.abs(points[:, 1]) <= bound)).any():
-                return False
+        # (the live governor's skip of points beyond the ramp's reach is left out here: the
+        # comparison then checks that skip too)
         ramps = [self.ramp_trajectory(command)]
         if self._delay_steps() and self.previous != (0.0, 0.0):
             # the delay is the last cycle's measure: the command may reach the board sooner, so the
