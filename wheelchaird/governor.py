@@ -511,6 +511,13 @@ class Governor:
             return self._zero("non-finite command")
         if any(r is not None and not math.isfinite(r) for r in ranges_m):
             return self._zero("non-finite range")
+        # a NaN point or sensor pose is "not near" every test below: it must stop the chair instead
+        if remembered is not None and len(remembered) and not np.isfinite(remembered).all():
+            return self._zero("non-finite remembered point")
+        if mounts is not None and not all(
+                math.isfinite(m.x) and math.isfinite(m.y) and math.isfinite(m.theta) and math.isfinite(m.half_angle)
+                for m in mounts):
+            return self._zero("non-finite sensor pose")
         reason: str | None = None
         biggest = max(abs(left_m_s), abs(right_m_s))
         if biggest > s.max_wheel_speed_m_s:

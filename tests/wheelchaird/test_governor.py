@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -49,6 +50,26 @@ def test_non_finite_command_gives_zero(bad: float) -> None:
 def test_non_finite_range_gives_zero() -> None:
     out = governor().apply(0.1, 0.1, [None, math.nan, None, None])
     assert (out.left_m_s, out.right_m_s) == (0.0, 0.0) and out.stopped
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf])
+def test_a_non_finite_remembered_point_gives_zero(bad: float) -> None:
+    # a NaN point is "not near" every geometric test: far points alone pass, a non-finite one stops
+    g = governor()
+    assert not g.apply(0.2, 0.2, FAR, np.array([[5.0, 5.0]])).stopped
+    out = governor().apply(0.2, 0.2, FAR, np.array([[5.0, 5.0], [bad, 0.0]]))
+    assert (out.left_m_s, out.right_m_s) == (0.0, 0.0) and out.stopped
+    assert out.reason is not None and out.reason.startswith("non-finite")  # the daemon makes it a fault
+
+
+@pytest.mark.parametrize("field", ["x", "y", "theta", "half_angle"])
+def test_a_non_finite_sensor_pose_gives_zero(field: str) -> None:
+    mounts = list(SONARS)
+    assert not governor().apply(0.2, 0.2, [None, None, 2.5, None], mounts=mounts).stopped
+    mounts[1] = dataclasses.replace(mounts[1], **{field: math.nan})
+    out = governor().apply(0.2, 0.2, [None, 0.3, None, None], mounts=mounts)
+    assert (out.left_m_s, out.right_m_s) == (0.0, 0.0) and out.stopped
+    assert out.reason is not None and out.reason.startswith("non-finite")
 
 
 def test_speed_limit_keeps_the_ratio() -> None:
