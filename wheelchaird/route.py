@@ -224,6 +224,7 @@ class RoutePlanner:
         self._ways: OrderedDict[tuple[int, bytes, int], list[int] | None] = OrderedDict()
         # string pulling's steps from kept cells: (cells read, their clearance, the step) by (path on, goal)
         self._pulls: OrderedDict[tuple[bytes, bytes], tuple[np.ndarray, bytes, int]] = OrderedDict()
+        self.pull_hits = 0  # string-pulling steps answered from `_pulls` (for tests and benchmarks)
         self.footprint = footprint
         self.fit = FootprintCheck(footprint, self.grid, seg)
         self.doors = find_doors(seg, footprint.width, s.door_max_m) if s.doors else []
@@ -533,6 +534,7 @@ class RoutePlanner:
                 hit = self._pulls.get(key)
                 if hit is not None and flat_clear[hit[0]].tobytes() == hit[1]:
                     self._pulls.move_to_end(key)
+                    self.pull_hits += 1
                     i += hit[2]
                     kept.append(i)
                     continue
@@ -558,6 +560,7 @@ class RoutePlanner:
             if key is not None:
                 cells = np.concatenate(read)
                 self._pulls[key] = (cells, flat_clear[cells].tobytes(), best - i)
+                self._pulls.move_to_end(key)  # a refreshed entry is the newest
                 while len(self._pulls) > 64:
                     self._pulls.popitem(last=False)
             kept.append(best)

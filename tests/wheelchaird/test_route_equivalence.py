@@ -130,17 +130,17 @@ def test_a_planner_that_planned_before_plans_what_a_fresh_one_would() -> None:
         start = start + (np.array(goal) - start) * 0.06 + rng.normal(0.0, 0.03, 2)
         cluster = cluster + rng.normal(0.0, 0.02, cluster.shape)  # the estimate drifts: points move
         echoes = np.vstack([cluster[: 10 + k % 10], start + rng.normal(0.0, 0.6, (k % 4, 2))]) if k % 6 else None
-        before = len(kept._pulls)
+        before = kept.pull_hits
         route = kept.plan(start, goal, echoes)
         fresh = RoutePlanner(walls, []).plan(start, goal, echoes)
         assert (route is None) == (fresh is None)
         if route is None:
             continue
-        reused += len(kept._pulls) == before and len(route.points) > 2
+        reused += kept.pull_hits > before
         assert route.points.tobytes() == fresh.points.tobytes(), f"plan {k}"
         assert route.misfit_m == fresh.misfit_m
         assert [g.point.tobytes() for g in route.gates] == [g.point.tobytes() for g in fresh.gates]
-    assert reused > 0  # some plans took every step from earlier ones
+    assert reused > 0  # some plans took steps from earlier ones
 
 
 def test_string_pulling_reuses_a_step_only_where_the_clearance_it_read_is_the_same() -> None:
@@ -166,6 +166,36 @@ def test_string_pulling_reuses_a_step_only_where_the_clearance_it_read_is_the_sa
         assert got.tobytes() == want.tobytes(), f"echo {k} at {at}"
         changed += got.shape != plain.shape or got.tobytes() != plain.tobytes()
     assert changed > 0
+
+
+def test_string_pulling_sees_one_lowered_cell_it_read() -> None:
+    """One cell near the path lowered at a time (an echo's smallest footprint on the grid): a
+    planner that pulled the string on the map's clearance keeps a step only if that cell is not one
+    the step read, and its string is always a fresh planner's. Many echo points at once would lower
+    cells of every kind together and hide a kind of read the memo forgot to record."""
+    walls = np.vstack([ROOM, [[2.0, 4.5, 2.0, 6.0], [6.0, 0.0, 6.0, 1.5]]])
+    kept, fresh = RoutePlanner(walls, []), RoutePlanner(walls, [])
+    start, goal = np.array([0.7, 0.8]), np.array([7.2, 5.2])
+    cells, clear, _ = kept._cells(start, goal, None)
+    ij = np.column_stack(np.divmod(np.asarray(cells), kept.nx))
+    pts = kept.origin + kept.settings.cell_m * ij[:, ::-1].astype(float)
+    pts[0], pts[-1] = start, goal
+    plain = kept._pull_string(pts, ij, clear)
+    rng = np.random.default_rng(13)
+    changed = 0
+    for k in range(600):
+        kept._pull_string(pts, ij, clear)  # the map's steps kept
+        lowered = clear.copy()
+        # a cell of the path itself every third time (its clearance sets the lines' need), else near it
+        iy, ix = ij[int(rng.integers(len(ij)))] + (rng.integers(-3, 4, 2) if k % 3 else 0)
+        iy, ix = min(max(int(iy), 0), kept.ny - 1), min(max(int(ix), 0), kept.nx - 1)
+        lowered[iy, ix] *= rng.uniform(0.0, 0.9)
+        got = kept._pull_string(pts, ij, lowered)
+        fresh._pulls.clear()
+        want = fresh._pull_string(pts, ij, lowered)
+        assert got.tobytes() == want.tobytes(), f"cell {k} at ({iy}, {ix})"
+        changed += got.shape != plain.shape or got.tobytes() != plain.tobytes()
+    assert kept.pull_hits > 0 and changed > 0  # steps were kept, and some cells did change the string
 
 
 def _judge_by_tree(planner: RoutePlanner, route: Route, obstacles: np.ndarray) -> str:
