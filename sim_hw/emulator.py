@@ -355,7 +355,7 @@ class Emulator:
             cb405.advance(t)
             self._speeds_may_change = tuple(cb405.wheel_output()) != before
 
-    def _after_motion(self, t: float, motion: tuple[Any, Any, float] | None = None) -> None:
+    def _after_motion(self, t: float, motion: tuple[Any, Any, float] | None) -> None:
         """After a physics step (`motion`: what World.step returned): latch the first collision's time, and
         keep the smallest clearance seen, to within its tolerance."""
         world = self._world
@@ -370,15 +370,11 @@ class Emulator:
             self._moved_m += motion[2]  # the world's step worked it out (the same expression)
             self._clearance_pose = motion[1]
         else:
-            pose = world.pose
+            pose = world.pose  # moved by something other than this step (a re-pose), or the first call
             if pose is not last:
-                motion = world.last_motion
-                if motion is not None and motion[0] is last and motion[1] is pose:
-                    self._moved_m += motion[2]
-                else:
-                    self._moved_m += math.hypot(pose[0] - last[0], pose[1] - last[1]) + self._reach_m * abs(
-                        math.remainder(pose[2] - last[2], math.tau)
-                    )
+                self._moved_m += math.hypot(pose[0] - last[0], pose[1] - last[1]) + self._reach_m * abs(
+                    math.remainder(pose[2] - last[2], math.tau)
+                )
                 self._clearance_pose = pose
         tolerance_m = CLEARANCE_TOLERANCE_M + CLEARANCE_TOLERANCE_FRACTION * self.min_clearance_m
         if self._clearance_m - self._moved_m >= self.min_clearance_m - tolerance_m:

@@ -85,7 +85,6 @@ class World:
         self.collided: str | None = None
         self._budget_m = -1.0  # clearance left before an exact check is due
         # The last step that moved the chair: (pose before, pose after, the most any footprint point moved).
-        self.last_motion: tuple[Pose, Pose, float] | None = None
         self._check_collision()
 
     @classmethod
@@ -122,7 +121,7 @@ class World:
 
         Pass the mean wheel speed over the step when the board is ramping.
         Then checks for a collision (latched in `collided`). Returns the step's
-        `last_motion` (pose before, pose after, the most any footprint point
+        motion (pose before, pose after, the most any footprint point
         moved), or None when the chair stood still.
         """
         chair = self.chair
@@ -134,7 +133,7 @@ class World:
         x1, y1, theta1 = after
         dtheta = abs(math.remainder(theta1 - theta0, _TAU))
         moved = math.hypot(x1 - x0, y1 - y0) + self._reach_m * dtheta
-        motion = self.last_motion = (before, after, moved)
+        motion = (before, after, moved)
         self._budget_m -= moved
         if self._budget_m <= 0.0:
             self._check_collision()

@@ -51,7 +51,6 @@ class Serial(SerialBase):
         self._emulator: Any = None
         self._board = ""
         self._line: Any = None  # the emulator's line of this board (the same object while the emulator lives)
-        self._matched: Any = None  # (port settings, the line's LineSettings object) last found to agree
         self._dead: str | None = None
         self._checked_s = 0.0
         super().__init__(*args, **kwargs)
@@ -80,7 +79,6 @@ class Serial(SerialBase):
         self.is_open = False
         self._emulator = None
         self._line = None
-        self._matched = None
         self._dead = None
 
     def _reconfigure_port(self) -> None:
@@ -88,15 +86,10 @@ class Serial(SerialBase):
             return
         try:
             line = self._emulator.line(self._board)
-            asked = (self._baudrate, self._parity, self._bytesize, self._stopbits)
-            matched = self._matched
-            if matched is not None and matched[1] is line.settings and matched[0] == asked:
-                return  # a timeout change (every read of the link sets one): the same settings, the same line
             wanted = (int(self._baudrate), str(self._parity), int(self._bytesize), float(self._stopbits))
             now = line.settings
             if (now.baudrate, now.parity, now.bytesize, float(now.stopbits)) != wanted:
                 line.configure(baudrate=wanted[0], parity=wanted[1], bytesize=wanted[2], stopbits=wanted[3])
-            self._matched = (asked, line.settings)
         except ValueError as exc:
             raise SerialException(f"{self.portstr}: {exc}") from exc
 
