@@ -1,7 +1,8 @@
 """How far off the estimate places the chair's corners: the gap between the governor's map-wall margin and the estimate.
 
-    .venv/bin/wheelchair-eval run config/scenarios/doors/*.toml --first-seed 5000 --seeds 5 --out /tmp/ev
-    .venv/bin/python benchmarks/corner_error.py /tmp/ev/telemetry [--margin 0.05]
+    .venv/bin/wheelchair-eval run config/scenarios/doors/*.toml config/scenarios/drift/*.toml \
+        config/scenarios/paper-*.toml --first-seed 5000 --seeds 5 --out /tmp/ev   # docs/safety.md's 155 runs
+    .venv/bin/python benchmarks/corner_error.py /tmp/ev/telemetry [--margin M]
 
 The governor checks the chair's blind sides and corners against the map's
 walls placed by the estimate, widened by a fixed margin
@@ -27,13 +28,12 @@ from pathlib import Path
 
 import numpy as np
 
+from wheelchaird.governor import Footprint, GovernorSettings
+
 
 def corners_of(footprint: dict) -> np.ndarray:
     """The four corners (x forward, y left) of a telemetry start record's footprint, axle frame."""
-    back = -float(footprint["axle_to_back"])
-    front = back + float(footprint["length"])
-    half = float(footprint["width"]) / 2.0
-    return np.array([[front, half], [front, -half], [back, half], [back, -half]])
+    return Footprint(float(footprint["length"]), float(footprint["width"]), float(footprint["axle_to_back"])).corners()
 
 
 def placed(pose: np.ndarray, corners: np.ndarray) -> np.ndarray:
@@ -75,7 +75,9 @@ def read(folder: Path) -> dict[str, list[tuple[float, float]]]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("telemetry", type=Path, help="a folder of telemetry .jsonl files (wheelchair-eval's OUT/telemetry)")
-    parser.add_argument("--margin", type=float, default=0.05, help="the governor's map-wall margin, m (default 0.05)")
+    margin = GovernorSettings().lateral_margin_m
+    parser.add_argument("--margin", type=float, default=margin,
+                        help=f"the governor's map-wall margin, m (default its lateral_margin_m, {margin})")
     args = parser.parse_args()
     data = read(args.telemetry)
     if not data:

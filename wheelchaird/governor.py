@@ -675,9 +675,6 @@ class EchoMemory:
         self._confirmed, self._origins = self._confirmed[mask], self._origins[mask]
         self._source = self._source[mask]
 
-    def _sensor_pose(self, pose: Sequence[float], mount: SonarMount) -> tuple[float, float, float]:
-        return self._sensor_poses(pose, [mount])[0]
-
     @staticmethod
     def _sensor_poses(pose: Sequence[float], mounts: Sequence[SonarMount]) -> list[tuple[float, float, float]]:
         """Each mount's pose in the frame `pose` is given in (the heading's cosine and sine taken once)."""

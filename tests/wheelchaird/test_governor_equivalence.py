@@ -88,7 +88,6 @@ def test_ramp_and_its_contact_equal_the_plain_ones(pl: float, pr: float, l: floa
         g.reset(pl, pr)
         g.previous = (pl, pr)  # reset() keeps a signed zero as given: so does this
     assert _bits(new.ramp_trajectory((l, r))) == _bits(old.ramp_trajectory((l, r)))
-    assert _bits(new.ramp_trajectory((l, r))) == _bits(old.ramp_trajectory((l, r)))  # kept, still the same
     assert new.ramp_contact((l, r), pts) == old.ramp_contact((l, r), pts)
 
 
