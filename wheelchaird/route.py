@@ -134,6 +134,7 @@ class Route:
     gate_s: list[float] = field(init=False)
 
     def __post_init__(self) -> None:
+        self.points.setflags(write=False)  # what is worked out from it below stays true
         seg = np.hypot(*np.diff(self.points, axis=0).T) if len(self.points) > 1 else np.zeros(0)
         self.lengths = np.concatenate([[0.0], np.cumsum(seg)])
         # the legs as `_project` reads them, once a route (it is asked several times a cycle)
@@ -274,8 +275,7 @@ class RoutePlanner:
     def _factor_near(self, clear: np.ndarray, obs: np.ndarray) -> tuple[np.ndarray, tuple[int, int, int, int]]:
         """(`_factor(clear)` of the cells within reach of `obs`, that window (x0, x1, y0, y1)): a grid
         that differs from the map's only within reach of `obs` has the map's factor elsewhere."""
-        reach = self.grid.cap_m + self.settings.obstacle_radius_m
-        win = self.grid.window(obs.min(axis=0) - reach, obs.max(axis=0) + reach)
+        _, win = self.grid.echo_window(obs, self.settings.obstacle_radius_m)
         x0, x1, y0, y1 = win
         return self._factor(clear[y0:y1, x0:x1]), win
 
@@ -464,8 +464,7 @@ class RoutePlanner:
         if not route.fits or basis.fallback:
             return "changed"  # what went may let the rectangle fit where it did not: another route
         pts = self._decode(gone)
-        reach = self.grid.cap_m + self.settings.obstacle_radius_m
-        x0, x1, y0, y1 = self.grid.window(pts.min(axis=0) - reach, pts.max(axis=0) + reach)
+        reach, (x0, x1, y0, y1) = self.grid.echo_window(pts, self.settings.obstacle_radius_m)
         if x0 >= x1 or y0 >= y1:
             return "same"
         ry, rx = np.nonzero(self.grid.nearest_sq(pts, reach, (x0, x1, y0, y1)) < reach * reach)  # within reach

@@ -51,6 +51,11 @@ class Field:
     # cells from a cell are fixed, so a path that reaches one of them goes on as that path does
     _last: dict[str, object] = field(default_factory=dict, compare=False, repr=False)
 
+    def __post_init__(self) -> None:
+        # `_last` reads paths on from the last one: valid while the field never changes
+        self.cost.setflags(write=False)
+        self.next_cell.setflags(write=False)
+
     def reachable(self, cell: int) -> bool:
         return bool(np.isfinite(self.cost[cell]))
 

@@ -104,14 +104,20 @@ class ClearanceGrid:
         ix, iy = np.rint((np.asarray(xy, dtype=float)[:2] - self.origin) / self.cell_m).astype(int)
         return int(min(max(ix, 0), self.nx - 1)), int(min(max(iy, 0), self.ny - 1))
 
+    def echo_window(self, pts: np.ndarray, radius_m: float) -> tuple[float, tuple[int, int, int, int]]:
+        """(reach, window (x0, x1, y0, y1)) of the cells echo points (N x 2, finite) can lower: a disc
+        of `radius_m` lowers a cell's clearance only within the clearance cap plus that radius. The one
+        window `with_obstacles` lowers and the planner reads the echoes' factors and changes in."""
+        reach = self.cap_m + radius_m
+        return reach, self.window(pts.min(axis=0) - reach, pts.max(axis=0) + reach)
+
     def with_obstacles(self, obstacles: np.ndarray | None, radius_m: float) -> np.ndarray:
         """The clearance grid with echo points (world frame, discs of `radius_m`) added."""
         pts = finite_points(obstacles)
         if pts is None:
             return self.clearance
         clear = self.clearance.copy()
-        reach = self.cap_m + radius_m
-        x0, x1, y0, y1 = self.window(pts.min(axis=0) - reach, pts.max(axis=0) + reach)
+        reach, (x0, x1, y0, y1) = self.echo_window(pts, radius_m)
         if x0 >= x1 or y0 >= y1:
             return clear
         d2 = self.nearest_sq(pts, reach, (x0, x1, y0, y1))
