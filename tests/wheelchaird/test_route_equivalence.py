@@ -143,17 +143,27 @@ def test_a_planner_that_planned_before_plans_what_a_fresh_one_would() -> None:
     assert reused > 0  # some plans took steps from earlier ones
 
 
+_PULL_WALLS = np.vstack([ROOM, [[2.0, 4.5, 2.0, 6.0], [6.0, 0.0, 6.0, 1.5]]])
+
+
+def _grid_path(planner: RoutePlanner) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(points, cells (iy, ix), the map's clearance) of the grid path across `_PULL_WALLS`'s room,
+    as `plan` hands them to string pulling."""
+    start, goal = np.array([0.7, 0.8]), np.array([7.2, 5.2])
+    cells, clear, _ = planner._cells(start, goal, None)
+    ij = np.column_stack(np.divmod(np.asarray(cells), planner.nx))
+    pts = planner.origin + planner.settings.cell_m * ij[:, ::-1].astype(float)
+    pts[0], pts[-1] = start, goal
+    return pts, ij, clear
+
+
 def test_string_pulling_reuses_a_step_only_where_the_clearance_it_read_is_the_same() -> None:
     """The same grid path pulled on the map's clearance, then with an echo somewhere along it (the
     cells an earlier step read now lower, or not): what a planner that pulled before keeps is what
     a fresh planner keeps, and the echoes do change some of the strings."""
-    walls = np.vstack([ROOM, [[2.0, 4.5, 2.0, 6.0], [6.0, 0.0, 6.0, 1.5]]])
+    walls = _PULL_WALLS
     kept = RoutePlanner(walls, [])
-    start, goal = np.array([0.7, 0.8]), np.array([7.2, 5.2])
-    cells, clear, _ = kept._cells(start, goal, None)
-    ij = np.column_stack(np.divmod(np.asarray(cells), kept.nx))
-    pts = kept.origin + kept.settings.cell_m * ij[:, ::-1].astype(float)
-    pts[0], pts[-1] = start, goal
+    pts, ij, clear = _grid_path(kept)
     plain = kept._pull_string(pts, ij, clear)
     rng = np.random.default_rng(4)
     changed = 0
@@ -173,13 +183,8 @@ def test_string_pulling_sees_one_lowered_cell_it_read() -> None:
     planner that pulled the string on the map's clearance keeps a step only if that cell is not one
     the step read, and its string is always a fresh planner's. Many echo points at once would lower
     cells of every kind together and hide a kind of read the memo forgot to record."""
-    walls = np.vstack([ROOM, [[2.0, 4.5, 2.0, 6.0], [6.0, 0.0, 6.0, 1.5]]])
-    kept, fresh = RoutePlanner(walls, []), RoutePlanner(walls, [])
-    start, goal = np.array([0.7, 0.8]), np.array([7.2, 5.2])
-    cells, clear, _ = kept._cells(start, goal, None)
-    ij = np.column_stack(np.divmod(np.asarray(cells), kept.nx))
-    pts = kept.origin + kept.settings.cell_m * ij[:, ::-1].astype(float)
-    pts[0], pts[-1] = start, goal
+    kept, fresh = RoutePlanner(_PULL_WALLS, []), RoutePlanner(_PULL_WALLS, [])
+    pts, ij, clear = _grid_path(kept)
     plain = kept._pull_string(pts, ij, clear)
     rng = np.random.default_rng(13)
     changed = 0
