@@ -22,6 +22,9 @@ component that called it most):
 The profiler slows Python calls unevenly, so the split is a guide, not a measure.
 The stage times are each stage's compute time as the daemon records it
 (`stage_ms` in the telemetry): mean, p50 and p99 per cycle of the best run.
+The ceilings are arithmetic on the best run: its cycles over its wall time
+less the localise and plan stages' recorded time (and then the emulator's,
+per cycle of the split run): the most that making those parts free could buy.
 
 `--against REV` first runs this benchmark as it is at git revision REV, from
 a temporary worktree of REV (its own code and its own copy of this file,
@@ -286,14 +289,19 @@ def against(rev: str, args: argparse.Namespace) -> dict[str, tuple[float, float]
     return rates
 
 
-def stage_times(telemetry: Path) -> str:
-    """Mean, p50 and p99 (ms) of each stage over a run's cycles, from `stage_ms` in its records."""
+def stage_ms(telemetry: Path) -> dict[str, list[float]]:
+    """Each stage's compute time (ms) in every cycle of a run, from `stage_ms` in its records."""
     per: dict[str, list[float]] = defaultdict(list)
     with telemetry.open() as fh:
         for line in fh:
             rec = json.loads(line)
             for name, ms in (rec.get("stage_ms") or {}).items():
                 per[name].append(float(ms))
+    return dict(per)
+
+
+def stage_times(per: dict[str, list[float]]) -> str:
+    """Mean, p50 and p99 (ms) of each stage over a run's cycles."""
     if not per:
         return "  stage times: none in the telemetry (no stage_ms)"
     rows = [f"  stage times (ms a cycle, stage_ms of the best run's {len(next(iter(per.values())))} cycles):"]
@@ -303,20 +311,35 @@ def stage_times(telemetry: Path) -> str:
     return "\n".join(rows)
 
 
+def ceilings(per: dict[str, list[float]], wall_s: float, cycles: int, emulator_s_per_cycle: float) -> str:
+    """What the best run's rate would be if some of its cost were nothing: its wall time less the
+    stages' recorded time (and the emulator's, from the split run, per cycle), the cycles the same.
+    Arithmetic on measured times, not a run: an upper bound on what speeding those parts up can buy."""
+    def rate(free_s: float) -> str:
+        left = wall_s - free_s
+        return f"{cycles / left:6.0f}" if left > 0 else "   inf"
+
+    sums = {name: sum(values) / 1e3 for name, values in per.items()}
+    localise, plan = sums.get("localise", 0.0), sums.get("plan", 0.0)
+    emulator = emulator_s_per_cycle * cycles
+    return (f"  ceiling (cycles per wall second if these cost nothing): localise {rate(localise)}, plan {rate(plan)}, "
+            f"both {rate(localise + plan)}, both and the emulator {rate(localise + plan + emulator)}")
+
+
 def measure_method(scenario: Path, tmp: Path, args: argparse.Namespace, method: str) -> tuple[float, float]:
     """The best of `args.repeat` timed runs of one scenario with one [localisation] method, its stage
     times, then (unless --no-profile) its breakdown; (cycles per wall second, per CPU second) of the best."""
     best: tuple[float, float, int, float, str] | None = None
     walls = []
     compute: list[float] = []
-    stages = ""
+    stages: dict[str, list[float]] = {}
     for _ in range(max(1, args.repeat)):
         result = one_run(scenario, tmp, method)
         walls.append(result[0])
         compute.extend(COMPUTE_MS)
         if best is None or result[0] < best[0]:
             best = result
-            stages = stage_times(tmp / f"{scenario.stem}.jsonl")
+            stages = stage_ms(tmp / f"{scenario.stem}.jsonl")
     assert best is not None
     wall, cpu, cycles, emulated_s, outcome = best
     ordered = sorted(compute)
@@ -329,13 +352,14 @@ def measure_method(scenario: Path, tmp: Path, args: argparse.Namespace, method: 
     )
     print(f"  cycle compute_ms (sense to govern, every cycle of the {len(walls)} runs): p50 {p50:.2f} ms, "
           f"p99 {p99:.2f} ms, max {ordered[-1]:.2f} ms")
-    print(stages)
+    print(stage_times(stages))
     rate = (cycles / wall, cycles / cpu)
     with EmulatorStopwatch() as watch:
         s_wall, _, s_cycles, _, _ = one_run(scenario, tmp, method)
     per = 1e3 / max(s_cycles, 1)
     print(f"  split (no profiler, one run): emulator and its ports {watch.seconds * per:.3f} ms a cycle, "
           f"the daemon's own work {(s_wall - watch.seconds) * per:.3f} ms a cycle")
+    print(ceilings(stages, wall, cycles, watch.seconds / max(s_cycles, 1)))
     if args.no_profile:
         return rate
     profiler = cProfile.Profile()
