@@ -11,6 +11,7 @@ surfaces.
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -20,6 +21,10 @@ import numpy as np
 # junction is not a corner and does not echo.
 _COLLINEAR_RAD = math.radians(5.0)
 _SAME_POINT_M = 1e-6
+# The Surfaces build_surfaces last returned, by their segments and circles, the oldest first.
+_RECENT: OrderedDict[tuple[tuple[tuple[float, float, float, float, str], ...], tuple[tuple[float, float, float, str], ...]],
+                     Surfaces] = OrderedDict()
+_RECENT_KEPT = 8
 
 
 @dataclass(frozen=True)
@@ -74,8 +79,29 @@ def build_surfaces(
     """Surfaces from named segments ``((x1, y1), (x2, y2), name)`` and circles ``(x, y, r, name)``.
 
     Edge points are found here: every segment end that is not the junction of
-    two collinear segments (a straight wall drawn in two pieces).
+    two collinear segments (a straight wall drawn in two pieces). The same
+    segments and circles give the same (read-only) Surfaces as the last few
+    calls did: every run of a process in one world shares them.
     """
+    key = (
+        tuple((float(a[0]), float(a[1]), float(b[0]), float(b[1]), str(name)) for a, b, name in segments),
+        tuple((float(x), float(y), float(r), str(name)) for x, y, r, name in circles),
+    )
+    surfaces = _RECENT.get(key)
+    if surfaces is None:
+        surfaces = _RECENT[key] = _build_surfaces(segments, circles)
+        while len(_RECENT) > _RECENT_KEPT:
+            _RECENT.popitem(last=False)
+    else:
+        _RECENT.move_to_end(key)
+    return surfaces
+
+
+def _build_surfaces(
+    segments: Sequence[tuple[tuple[float, float], tuple[float, float], str]],
+    circles: Sequence[tuple[float, float, float, str]],
+) -> Surfaces:
+    """`build_surfaces` anew, its arrays read-only."""
     seg = np.array([[a[0], a[1], b[0], b[1]] for a, b, _ in segments], dtype=float).reshape(-1, 4)
     names = tuple(name for _, _, name in segments)
     circ = np.array([[x, y, r] for x, y, r, _ in circles], dtype=float).reshape(-1, 3)
@@ -96,7 +122,7 @@ def build_surfaces(
     k = len(edges)
     column = np.ascontiguousarray
     zeros = np.zeros(k)
-    return Surfaces(
+    surfaces = Surfaces(
         seg,
         names,
         circ,
@@ -119,6 +145,10 @@ def build_surfaces(
         np.array([[seg[:, 0], seg[:, 2]], [seg[:, 1], seg[:, 3]]]).reshape(2, 2, -1),
         -(-1.0 / (length * length)),
     )
+    for value in vars(surfaces).values():
+        if isinstance(value, np.ndarray):
+            value.flags.writeable = False  # shared by every world built on these surfaces
+    return surfaces
 
 
 def _is_edge(seg: np.ndarray, i: int, p: np.ndarray) -> bool:

@@ -215,7 +215,7 @@ class RoutePlanner:
         s = settings
         seg = np.asarray(segments, dtype=float).reshape(-1, 4)
         # clearance beyond prefer_m changes nothing the route does (and a swept disc needs less)
-        self.grid = ClearanceGrid(seg, polygons, s.cell_m, max(s.prefer_m, s.hard_m) + s.cell_m, margin_m)
+        self.grid = ClearanceGrid.shared(seg, polygons, s.cell_m, max(s.prefer_m, s.hard_m) + s.cell_m, margin_m)
         self.origin, self.nx, self.ny = self.grid.origin, self.grid.nx, self.grid.ny
         self.map_clearance = self.grid.clearance
         self.fields = CostFields(self.nx, self.ny)

@@ -22,6 +22,7 @@ import math
 from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 from scipy.sparse import csr_matrix
@@ -79,27 +80,38 @@ class Field:
         return list(out)
 
 
+@lru_cache(maxsize=4)
+def _structure(nx: int, ny: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The grid graph's CSR structure, read-only and shared by every CostFields of that size: (column
+    of each entry, its step length in cells, each row's first entry, the row of each entry: its
+    weight is that cell's factor)."""
+    n = nx * ny
+    iy, ix = np.divmod(np.arange(n), nx)
+    cols = []
+    steps = []
+    valid = []
+    for dx, dy in _OFFSETS:
+        ok = (ix + dx >= 0) & (ix + dx < nx) & (iy + dy >= 0) & (iy + dy < ny)
+        valid.append(ok)
+        cols.append(np.arange(n) + dy * nx + dx)
+        steps.append(math.hypot(dx, dy))
+    valid_m = np.column_stack(valid)
+    indices = np.column_stack(cols)[valid_m].astype(np.int32)
+    step = np.broadcast_to(np.array(steps), (n, 8))[valid_m]
+    counts = valid_m.sum(axis=1)
+    indptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
+    rows = np.repeat(np.arange(n), counts)
+    for array in (indices, step, indptr, rows):
+        array.flags.writeable = False
+    return indices, step, indptr, rows
+
+
 class CostFields:
     """The reversed grid graph of an (ny, nx) grid; `field(key, goal, factor_of)` with a small cache."""
 
     def __init__(self, nx: int, ny: int, keep: int = 4) -> None:
         self.nx, self.ny = nx, ny
-        n = nx * ny
-        iy, ix = np.divmod(np.arange(n), nx)
-        cols = []
-        steps = []
-        valid = []
-        for dx, dy in _OFFSETS:
-            ok = (ix + dx >= 0) & (ix + dx < nx) & (iy + dy >= 0) & (iy + dy < ny)
-            valid.append(ok)
-            cols.append(np.arange(n) + dy * nx + dx)
-            steps.append(math.hypot(dx, dy))
-        valid_m = np.column_stack(valid)
-        self._indices = np.column_stack(cols)[valid_m].astype(np.int32)
-        self._steps = np.broadcast_to(np.array(steps), (n, 8))[valid_m]
-        counts = valid_m.sum(axis=1)
-        self._indptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
-        self._rows = np.repeat(np.arange(n), counts)  # row v of an entry: its weight is v's factor
+        self._indices, self._steps, self._indptr, self._rows = _structure(nx, ny)
         self._keep = keep
         self._cache: OrderedDict[tuple[int, tuple], Field] = OrderedDict()
         self.searches = 0  # how many Dijkstra runs (for tests and benchmarks)

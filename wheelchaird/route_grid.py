@@ -13,6 +13,7 @@ the cells near them (`with_obstacles`). Pure computation, no I/O.
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 
 import numpy as np
 
@@ -53,6 +54,11 @@ def segment_distance(points: np.ndarray, segment: np.ndarray) -> np.ndarray:
     return np.hypot(ap[:, 0] - t * ab[0], ap[:, 1] - t * ab[1])
 
 
+# The grids ClearanceGrid.shared last returned, by map and settings, the oldest first.
+_RECENT: OrderedDict[tuple[bytes, tuple[bytes, ...], float, float, float], ClearanceGrid] = OrderedDict()
+_RECENT_KEPT = 4
+
+
 class ClearanceGrid:
     """Cells of `cell_m` over the map's extent plus `margin_m`; `clearance` (ny, nx) capped at `cap_m`."""
 
@@ -84,7 +90,25 @@ class ClearanceGrid:
             inside = points_in_polygon(self._centres(win), poly).reshape(win[3] - win[2], win[1] - win[0])
             clear[win[2]:win[3], win[0]:win[1]][inside] = 0.0
         self.clearance = clear
-        self.clearance.setflags(write=False)
+        for array in (self.origin, self.xs, self.ys, self.clearance):
+            array.setflags(write=False)
+
+    @classmethod
+    def shared(cls, segments: np.ndarray, polygons: list[np.ndarray], cell_m: float, cap_m: float,
+               margin_m: float = 1.0) -> ClearanceGrid:
+        """The grid the last few calls with the same map and settings built (read-only: every planner
+        of a process on that map shares it), else a new one."""
+        seg = np.ascontiguousarray(segments, dtype=float).reshape(-1, 4)
+        key = (seg.tobytes(), tuple(np.ascontiguousarray(p, dtype=float).tobytes() for p in polygons),
+               float(cell_m), float(cap_m), float(margin_m))
+        grid = _RECENT.get(key)
+        if grid is None:
+            grid = _RECENT[key] = cls(seg, polygons, cell_m, cap_m, margin_m)
+            while len(_RECENT) > _RECENT_KEPT:
+                _RECENT.popitem(last=False)
+        else:
+            _RECENT.move_to_end(key)
+        return grid
 
     def window(self, lo: np.ndarray, hi: np.ndarray) -> tuple[int, int, int, int]:
         """(x0, x1, y0, y1) cell index bounds (end exclusive) of the cells whose centres lie in [lo, hi]."""

@@ -420,6 +420,7 @@ def test_the_covariance_is_consistent_over_monte_carlo_runs(room_table) -> None:
 def test_a_damaged_table_cache_is_built_again_not_a_failed_start(tmp_path: Path, damage: str) -> None:
     geometry = BeamGeometry(0.26, 0.5, 3.0)
     polygons: list[np.ndarray] = []
+    RayTable.forget()  # not one an earlier test left in memory: this test's is built and written here
     first = RayTable.load_or_build(ROOM.segments(), polygons, geometry, tmp_path)
     [cached] = list(tmp_path.glob("raytable-*.npz"))
     whole = cached.read_bytes()
@@ -429,6 +430,8 @@ def test_a_damaged_table_cache_is_built_again_not_a_failed_start(tmp_path: Path,
         cached.write_bytes(whole[: len(whole) // 2])  # zipfile.BadZipFile
     else:
         np.savez(cached, ranges_mm=first.ranges_mm[:, :, :3], free=first.free, x0=first.x0, y0=first.y0)
+    assert RayTable.load_or_build(ROOM.segments(), polygons, geometry, tmp_path) is first  # kept in memory
+    RayTable.forget()  # as a new process would start
     with capture_logs() as logs:
         again = RayTable.load_or_build(ROOM.segments(), polygons, geometry, tmp_path)
     assert any(e["event"] == "raytable_cache_unreadable" for e in logs)

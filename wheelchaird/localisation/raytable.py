@@ -12,7 +12,10 @@ An update of the filter is then a table lookup per particle and sensor.
 
 The table depends on the map's surfaces, the beam's half-angle and specular
 cut-off, the cell size and the range cap; `key()` hashes all of them, and
-`load_or_build` keeps built tables as `.npz` files under a cache directory.
+`load_or_build` keeps built tables as `.npz` files under a cache directory,
+and the last few it returned in memory: every filter of one process on the
+same map and beam (an evaluation's runs, a test session) shares one table,
+whose arrays are read-only.
 Ranges are stored as uint16 millimetres; `NO_ECHO` marks "nothing within the
 cap". Everything is numpy over all cells at once; nothing loops in Python
 over cells.
@@ -25,6 +28,7 @@ import hashlib
 import math
 import os
 import tempfile
+from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -43,6 +47,9 @@ NO_ECHO = np.uint16(65535)
 _COLLINEAR_RAD = math.radians(5.0)
 _SAME_POINT_M = 1e-6
 _FORMAT = 2  # bump when the table's meaning changes: old cache files are then rebuilt
+# The tables load_or_build last returned, by key, the oldest first (a table of a 20 m hall is some 30 MB).
+_RECENT: OrderedDict[str, RayTable] = OrderedDict()
+_RECENT_KEPT = 4
 
 
 @dataclass(frozen=True)
@@ -116,6 +123,8 @@ class RayTable:
         # millimetres -> metres, NO_ECHO -> inf: one gather instead of a conversion and a mask
         self._metres = np.arange(int(NO_ECHO) + 1, dtype=np.float64) * 0.001
         self._metres[NO_ECHO] = np.inf
+        for array in (padded, free_padded, self._metres):
+            array.flags.writeable = False  # a table is shared (load_or_build): nothing may change it
 
     # -- lookups (vectorised over particles x sensors) --------------------------------------------
     def expected(self, x: np.ndarray, y: np.ndarray, heading: np.ndarray) -> np.ndarray:
@@ -304,18 +313,32 @@ class RayTable:
     @classmethod
     def load_or_build(cls, segments: np.ndarray, polygons: Sequence[np.ndarray], geometry: BeamGeometry,
                       cache_dir: Path | None) -> RayTable:
-        """The table from `cache_dir` if one was built for the same map and beam, else built (and kept)."""
-        name = f"raytable-{cls.key(segments, polygons, geometry)}.npz"
-        path = None if cache_dir is None else Path(cache_dir) / name
+        """The table this process last returned for the same map and beam, else the one in `cache_dir`
+        if one was built for them, else built (and kept in both)."""
+        key = cls.key(segments, polygons, geometry)
+        table = _RECENT.get(key)
+        if table is not None:
+            _RECENT.move_to_end(key)
+            return table
+        path = None if cache_dir is None else Path(cache_dir) / f"raytable-{key}.npz"
         if path is not None and path.is_file():
             try:
-                return cls._load(path, geometry)
+                table = cls._load(path, geometry)
             except Exception as exc:  # any damage (empty, truncated, wrong arrays): build it again
                 log.warning("raytable_cache_unreadable", path=str(path), error=f"{type(exc).__name__}: {exc}")
-        table = cls.build(segments, polygons, geometry)
-        if path is not None:
-            table.save(path)
+        if table is None:
+            table = cls.build(segments, polygons, geometry)
+            if path is not None:
+                table.save(path)
+        _RECENT[key] = table
+        while len(_RECENT) > _RECENT_KEPT:
+            _RECENT.popitem(last=False)
         return table
+
+    @staticmethod
+    def forget() -> None:
+        """Drop the tables kept in memory (the next `load_or_build` reads its cache file or builds)."""
+        _RECENT.clear()
 
     @classmethod
     def _load(cls, path: Path, geometry: BeamGeometry) -> RayTable:
