@@ -3,14 +3,17 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from wheelchaird.evaluate.geometry import Scene, point_clearance
 from wheelchaird.evaluate.planner import GridPlanner, shortest_path
+from wheelchaird.evaluate.scene import scene_from_files
 from tests.evaluate.handmade import room_walls
 
+ROOT = Path(__file__).resolve().parents[2]
 ROOM = np.asarray(room_walls(-5, -5, 5, 5), dtype=float)
 
 
@@ -71,3 +74,34 @@ def test_reachable_agrees_with_the_search(radius: float) -> None:
         assert planner.reachable(start, goal) == planner.shortest_path(start, goal).found, (start, goal)
     assert planner.reachable((-4.0, -4.0), (4.0, -1.0)) and not planner.reachable((0.0, -3.0), (4.6, 4.6))
     assert not planner.reachable((float("nan"), 0.0), (0.0, 3.0))
+
+
+def _centres(planner: GridPlanner) -> np.ndarray:
+    """Every cell centre of the planner's grid (ny * nx, 2), row by row, as the grid places them."""
+    ix, iy = np.meshgrid(np.arange(planner.nx), np.arange(planner.ny))
+    return planner.origin + planner.cell_m * np.column_stack([ix.ravel(), iy.ravel()])
+
+
+@pytest.mark.parametrize("scenario", ["paper-fig12.toml", "paper-exp1.toml", "doors/door085-along-partition-n.toml",
+                                      "drift/drift-corridor-a.toml"])
+def test_the_grid_is_every_centre_measured_against_every_surface(scenario: str) -> None:
+    # the grid measures each surface only near it: below the cap its values are the brute force's own
+    scene = scene_from_files(scenario_path=ROOT / "config" / "scenarios" / scenario)
+    planner = GridPlanner(scene, 0.30)
+    brute = point_clearance(scene, _centres(planner)).reshape(planner.ny, planner.nx)
+    cap = planner.threshold_m + planner.cell_m
+    assert np.array_equal(planner.clearance, np.minimum(brute, cap))
+    assert (brute < planner.threshold_m).any() and (brute >= cap).any()  # both sides of the test occur
+
+
+def test_the_grid_matches_the_brute_force_on_random_scenes() -> None:
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        walls = rng.uniform(-4.0, 4.0, size=(int(rng.integers(1, 12)), 2, 2))
+        circles = np.column_stack([rng.uniform(-4, 4, (3, 2)), rng.uniform(0.05, 0.6, 3)])
+        box = rng.uniform(-3.0, 3.0, 2)
+        solid = box + np.array([[0.0, 0.0], [0.7, 0.1], [0.5, 0.8], [-0.2, 0.5]])
+        scene = Scene(walls=walls, unmapped_circles=circles, unmapped_polygons=(solid,))
+        planner = GridPlanner(scene, float(rng.uniform(0.0, 0.5)), cell_m=0.1)
+        brute = point_clearance(scene, _centres(planner)).reshape(planner.ny, planner.nx)
+        assert np.array_equal(planner.clearance, np.minimum(brute, planner.threshold_m + planner.cell_m))

@@ -19,6 +19,7 @@ __all__ = [
     "Box",
     "Scene",
     "footprint_clearance",
+    "grid_clearance",
     "point_clearance",
     "point_segment_distance",
     "points_in_polygon",
@@ -166,6 +167,46 @@ def point_clearance(scene: Scene, points: np.ndarray) -> np.ndarray:
         for poly in scene.solids:
             best = np.where(points_in_polygon(block, poly), 0.0, best)
         out[lo : lo + _CHUNK] = best
+    return np.maximum(out, 0.0)
+
+
+def grid_clearance(scene: Scene, xs: np.ndarray, ys: np.ndarray, cap_m: float) -> np.ndarray:
+    """`point_clearance` of every grid centre (ny, nx), the centre of cell (ix, iy) at (xs[ix], ys[iy])
+    with xs and ys increasing, capped at `cap_m` (> 0).
+
+    Each surface is measured only on the cells within `cap_m` of its bounding box: a surface is
+    farther than that from every other cell, so each value below `cap_m` is `point_clearance`'s own
+    (the same arithmetic on the same numbers) and every other value is `cap_m`. About a tenth of
+    the work for a grid whose cells are mostly far from any surface."""
+    xs = np.asarray(xs, dtype=float)
+    ys = np.asarray(ys, dtype=float)
+    out = np.full((len(ys), len(xs)), float(cap_m))
+
+    def window(lo_x: float, lo_y: float, hi_x: float, hi_y: float) -> tuple[slice, slice, np.ndarray]:
+        """(rows, columns, their centres (k, 2) row by row) of the cells whose centres lie in the box."""
+        cols = slice(int(np.searchsorted(xs, lo_x, "left")), int(np.searchsorted(xs, hi_x, "right")))
+        rows = slice(int(np.searchsorted(ys, lo_y, "left")), int(np.searchsorted(ys, hi_y, "right")))
+        gx, gy = np.meshgrid(xs[cols], ys[rows])
+        return rows, cols, np.column_stack([gx.ravel(), gy.ravel()])
+
+    for a, b in scene.segments:
+        rows, cols, pts = window(min(a[0], b[0]) - cap_m, min(a[1], b[1]) - cap_m,
+                                 max(a[0], b[0]) + cap_m, max(a[1], b[1]) + cap_m)
+        if len(pts):
+            block = out[rows, cols]
+            np.minimum(block, point_segment_distance(pts, a, b).reshape(block.shape), out=block)
+    for cx, cy, r in np.asarray(scene.unmapped_circles, dtype=float).reshape(-1, 3):
+        reach = r + cap_m
+        rows, cols, pts = window(cx - reach, cy - reach, cx + reach, cy + reach)
+        if len(pts):
+            block = out[rows, cols]
+            np.minimum(block, (np.hypot(pts[:, 0] - cx, pts[:, 1] - cy) - r).reshape(block.shape), out=block)
+    for poly in scene.solids:
+        poly = np.asarray(poly, dtype=float)
+        rows, cols, pts = window(*poly.min(axis=0), *poly.max(axis=0))
+        if len(pts):
+            block = out[rows, cols]
+            block[points_in_polygon(pts, poly).reshape(block.shape)] = 0.0
     return np.maximum(out, 0.0)
 
 

@@ -14,7 +14,8 @@ the true optimum can only be longer).
 
 Computation. A grid of `cell_m` (default 5 cm) over the scene; a cell is
 free when its centre is at least `radius - cell_diagonal / 2` from every
-surface (exact distances, `geometry.point_clearance`). Shrinking by half a
+surface (exact distances, `geometry.grid_clearance`: each surface measured
+on the cells near it). Shrinking by half a
 cell diagonal makes the grid never close a gap that the disc can pass, so
 the lower-bound argument survives the discretisation. A* (admissible
 Euclidean heuristic) over a 16-connected grid (moves of (1,0), (1,1), (1,2)
@@ -40,7 +41,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from wheelchaird.evaluate.geometry import Scene, point_clearance, segment_clearance
+from wheelchaird.evaluate.geometry import Scene, grid_clearance, segment_clearance
 
 __all__ = ["GridPlanner", "PlannedPath", "shortest_path"]
 
@@ -95,9 +96,9 @@ class GridPlanner:
         self.origin = np.array([x0 - margin_m, y0 - margin_m])
         self.nx = int(math.ceil((x1 - x0 + 2 * margin_m) / cell_m)) + 1
         self.ny = int(math.ceil((y1 - y0 + 2 * margin_m) / cell_m)) + 1
-        ix, iy = np.meshgrid(np.arange(self.nx), np.arange(self.ny))
-        centres = self.origin + cell_m * np.column_stack([ix.ravel(), iy.ravel()])
-        self.clearance = point_clearance(scene, centres).reshape(self.ny, self.nx)
+        # each cell centre's clearance, capped a cell above the threshold: only the test below reads it
+        self.clearance = grid_clearance(scene, self.origin[0] + cell_m * np.arange(self.nx),
+                                        self.origin[1] + cell_m * np.arange(self.ny), self.threshold_m + cell_m)
         free = np.zeros((self.ny + 2 * _PAD, self.nx + 2 * _PAD), dtype=np.uint8)
         free[_PAD:-_PAD, _PAD:-_PAD] = self.clearance >= self.threshold_m
         self._width = self.nx + 2 * _PAD
