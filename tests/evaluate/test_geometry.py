@@ -115,3 +115,36 @@ def _to_body_single(points: np.ndarray, pose: tuple[float, float, float]) -> np.
 def _any_inside(points: np.ndarray, pose: tuple[float, float, float]) -> bool:
     body = _to_body_single(points, pose)
     return bool(np.any((body[:, 0] >= BOX.x_min) & (body[:, 0] <= BOX.x_max) & (np.abs(body[:, 1]) <= BOX.y_max)))
+
+
+def test_the_pruned_footprint_clearance_is_every_segment_measured_bit_for_bit() -> None:
+    # footprint_clearance skips the segments its axle bound rules out: the numbers must be the
+    # frozen every-pose-against-every-segment version's own, contact and near-contact included
+    from tests.evaluate.reference_footprint import footprint_clearance_v0  # noqa: PLC0415
+
+    rng = np.random.default_rng(11)
+    for trial in range(12):
+        walls = rng.uniform(-4.0, 4.0, size=(int(rng.integers(1, 40)), 2, 2))
+        circles = np.column_stack([rng.uniform(-4, 4, (2, 2)), rng.uniform(0.05, 0.5, 2)])
+        solid = rng.uniform(-3.0, 3.0, 2) + np.array([[0.0, 0.0], [0.8, 0.1], [0.6, 0.9], [-0.2, 0.5]])
+        scene = Scene(walls=walls, unmapped_circles=circles, unmapped_polygons=(solid,))
+        # more poses than one block, some on or through walls
+        poses = np.column_stack([rng.uniform(-4.5, 4.5, (1500, 2)), rng.uniform(-np.pi, np.pi, 1500)])
+        got = footprint_clearance(scene, BOX, poses)
+        want = footprint_clearance_v0(scene, BOX, poses)
+        assert np.array_equal(got, want), trial
+        assert (want == 0.0).any() and (want > 0.5).any()
+
+
+def test_the_pruned_footprint_clearance_along_a_recorded_hall_run() -> None:
+    from pathlib import Path  # noqa: PLC0415
+
+    from tests.evaluate.reference_footprint import footprint_clearance_v0  # noqa: PLC0415
+    from wheelchaird.evaluate.scene import scene_from_files  # noqa: PLC0415
+
+    root = Path(__file__).resolve().parents[2]
+    scene = scene_from_files(scenario_path=root / "config" / "scenarios" / "paper-fig12.toml")
+    # the hall's start to its goal and back, turning, hugging its furniture on the way
+    t = np.linspace(0.0, 1.0, 3000)
+    poses = np.column_stack([-5.0 + 13.5 * t, -5.0 + 14.5 * t ** 2, 12.0 * t])
+    assert np.array_equal(footprint_clearance(scene, BOX, poses), footprint_clearance_v0(scene, BOX, poses))

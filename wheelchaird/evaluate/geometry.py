@@ -243,25 +243,34 @@ def _to_body(points: np.ndarray, poses: np.ndarray) -> np.ndarray:
 
 
 def footprint_clearance(scene: Scene, box: Box, poses: np.ndarray) -> np.ndarray:
-    """Distance between the footprint at each pose (T, 3) and the nearest surface; 0 on contact."""
+    """Distance between the footprint at each pose (T, 3) and the nearest surface; 0 on contact.
+
+    Every point of the footprint lies within `reach` (its farthest corner) of the axle, so a
+    segment is at least its distance from the axle less `reach` from the footprint. Each pose's
+    exact distance is first taken to the segment nearest its axle, and then only to the segments
+    that bound does not rule out: the same arithmetic on the same numbers as measuring every
+    segment (the nearest one is always among them), for a few of them."""
     poses = np.asarray(poses, dtype=float).reshape(-1, 3)
     seg = scene.segments
     circles = np.asarray(scene.unmapped_circles, dtype=float).reshape(-1, 3)
     corners = box.corners
     edges = [(corners[i], corners[(i + 1) % 4]) for i in range(4)]
+    # the bound's own rounding (a few 1e-16 m) is far inside this slack: it only keeps more segments
+    reach = float(np.max(np.hypot(corners[:, 0], corners[:, 1]))) + 1e-9
     out = np.full(len(poses), np.inf)
     for lo in range(0, len(poses), _CHUNK // 4):
         block = poses[lo : lo + _CHUNK // 4]
         best = np.full(len(block), np.inf)
         if len(seg):
-            a = _to_body(seg[:, 0, :], block)
-            b = _to_body(seg[:, 1, :], block)
-            # Two disjoint convex sets are nearest boundary to boundary; a wall
-            # wholly inside the box is caught by its ends' box distance (0).
-            d = np.minimum(_point_box_distance(a, box), _point_box_distance(b, box))
-            for e1, e2 in edges:
-                d = np.minimum(d, segment_segment_distance(a, b, e1, e2))
-            best = np.minimum(best, d.min(axis=1))
+            axle = point_segment_distance(block[:, None, :2], seg[None, :, 0, :], seg[None, :, 1, :])
+            nearest = np.argmin(axle, axis=1)
+            rows = np.arange(len(block))
+            c = np.cos(block[:, 2])  # as _to_body takes them: the same numbers for every pair below
+            sn = np.sin(block[:, 2])
+            bound = _pair_clearance(block, c, sn, seg, rows, nearest, box, edges)
+            ti, si = np.nonzero(axle - reach <= bound[:, None])
+            best = np.minimum(best, bound)
+            np.minimum.at(best, ti, _pair_clearance(block, c, sn, seg, ti, si, box, edges))
         if len(circles):
             centres = _to_body(circles[:, :2], block)
             best = np.minimum(best, (_point_box_distance(centres, box) - circles[None, :, 2]).min(axis=1))
@@ -270,3 +279,23 @@ def footprint_clearance(scene: Scene, box: Box, poses: np.ndarray) -> np.ndarray
             best = np.where(points_in_polygon(block[:, :2], poly), 0.0, best)
         out[lo : lo + len(block)] = best
     return np.maximum(out, 0.0)
+
+
+def _pair_clearance(poses: np.ndarray, c: np.ndarray, s: np.ndarray, seg: np.ndarray, ti: np.ndarray,
+                    si: np.ndarray, box: Box, edges: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
+    """The footprint at pose ti[k] (cos, sin of its heading: c, s) against segment si[k], for each k:
+    `_to_body`'s and the box tests' arithmetic, pair by pair."""
+    cp, sp = c[ti], s[ti]
+    px, py = poses[ti, 0], poses[ti, 1]
+    ends = []
+    for end in (0, 1):
+        dx = seg[si, end, 0] - px
+        dy = seg[si, end, 1] - py
+        ends.append(np.stack([cp * dx + sp * dy, -sp * dx + cp * dy], axis=-1))
+    a, b = ends
+    # Two disjoint convex sets are nearest boundary to boundary; a wall
+    # wholly inside the box is caught by its ends' box distance (0).
+    d = np.minimum(_point_box_distance(a, box), _point_box_distance(b, box))
+    for e1, e2 in edges:
+        d = np.minimum(d, segment_segment_distance(a, b, e1, e2))
+    return d
