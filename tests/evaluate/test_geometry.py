@@ -120,7 +120,7 @@ def _any_inside(points: np.ndarray, pose: tuple[float, float, float]) -> bool:
 def test_the_pruned_footprint_clearance_is_every_segment_measured_bit_for_bit() -> None:
     # footprint_clearance skips the segments its axle bound rules out: the numbers must be the
     # frozen every-pose-against-every-segment version's own, contact and near-contact included
-    from tests.evaluate.reference_footprint import footprint_clearance_v0  # noqa: PLC0415
+    from tests.evaluate.reference_v0 import footprint_clearance_v0  # noqa: PLC0415
 
     rng = np.random.default_rng(11)
     for trial in range(12):
@@ -139,7 +139,7 @@ def test_the_pruned_footprint_clearance_is_every_segment_measured_bit_for_bit() 
 def test_the_pruned_footprint_clearance_along_a_recorded_hall_run() -> None:
     from pathlib import Path  # noqa: PLC0415
 
-    from tests.evaluate.reference_footprint import footprint_clearance_v0  # noqa: PLC0415
+    from tests.evaluate.reference_v0 import footprint_clearance_v0  # noqa: PLC0415
     from wheelchaird.evaluate.scene import scene_from_files  # noqa: PLC0415
 
     root = Path(__file__).resolve().parents[2]

@@ -105,3 +105,24 @@ def test_the_grid_matches_the_brute_force_on_random_scenes() -> None:
         planner = GridPlanner(scene, float(rng.uniform(0.0, 0.5)), cell_m=0.1)
         brute = point_clearance(scene, _centres(planner)).reshape(planner.ny, planner.nx)
         assert np.array_equal(planner.clearance, np.minimum(brute, planner.threshold_m + planner.cell_m))
+
+
+@pytest.mark.parametrize("scenario", ["paper-fig12.toml", "doors/door085-along-partition-n.toml"])
+def test_the_search_finds_the_frozen_searchs_cells(scenario: str) -> None:
+    # equal costs abound on a grid: the search must keep the first of them as it always did, or the
+    # reference lengths (and every time budget and ratio built on them) would move
+    from tests.evaluate.reference_v0 import astar_v0  # noqa: PLC0415
+
+    scene = scene_from_files(scenario_path=ROOT / "config" / "scenarios" / scenario)
+    planner = GridPlanner(scene, 0.30)
+    x0, y0, x1, y1 = scene.bounds()
+    rng = np.random.default_rng(5)
+    found = 0
+    for _ in range(12):
+        start, goal = planner._snap(rng.uniform([x0, y0], [x1, y1])), planner._snap(rng.uniform([x0, y0], [x1, y1]))
+        if start is None or goal is None:
+            continue
+        cells = planner._astar(start, goal)
+        assert cells == astar_v0(planner, start, goal)
+        found += cells is not None
+    assert found >= 6

@@ -46,6 +46,7 @@ from wheelchaird.evaluate.geometry import Scene, grid_clearance, segment_clearan
 __all__ = ["GridPlanner", "PlannedPath", "shortest_path"]
 
 _PAD = 2  # blocked cells around the grid: 16-connected moves reach 2 cells away
+_BLOCKED = bytes([1, 0]) + bytes(254)  # bytes.translate table: free 1 -> 0, blocked 0 -> 1
 
 
 @dataclass(frozen=True)
@@ -60,8 +61,9 @@ class PlannedPath:
     reason: str = ""
 
 
-def _moves(width: int) -> list[tuple[int, float, tuple[int, ...]]]:
-    """(flat offset, length in cells, flat offsets of the cells the move passes through)."""
+def _moves(width: int) -> list[tuple[int, float, int | None, int]]:
+    """(flat offset, length in cells, flat offsets of the two cells the move passes through, or
+    None and 0 for a move that passes through none)."""
     moves = []
     for dx in range(-2, 3):
         for dy in range(-2, 3):
@@ -76,9 +78,8 @@ def _moves(width: int) -> list[tuple[int, float, tuple[int, ...]]]:
                 through = [(sx, 0), (sx, dy)]
             else:
                 through = []
-            moves.append(
-                (dy * width + dx, math.hypot(dx, dy), tuple(ty * width + tx for tx, ty in through))
-            )
+            cells = [ty * width + tx for tx, ty in through]
+            moves.append((dy * width + dx, math.hypot(dx, dy), *(cells if cells else (None, 0))))
     return moves
 
 
@@ -140,15 +141,19 @@ class GridPlanner:
 
     # search ------------------------------------------------------------------
     def _astar(self, start: int, goal: int) -> list[int] | None:
+        # the moves in their order: the first of equal costs is kept
         free, width, moves = self._free, self._width, self._moves
         gy, gx = divmod(goal, width)
-        cost = {start: 0.0}
+        inf = math.inf
+        cost = [inf] * len(free)
+        cost[start] = 0.0
         parent = {start: start}
-        closed = bytearray(len(free))
-        heap = [(math.hypot(start % width - gx, start // width - gy), 0.0, start)]
+        done = bytearray(free.translate(_BLOCKED))  # a cell not free, or closed
+        hypot, push, pop = math.hypot, heapq.heappush, heapq.heappop
+        heap = [(hypot(start % width - gx, start // width - gy), 0.0, start)]
         while heap:
-            _, g, node = heapq.heappop(heap)
-            if closed[node]:
+            _, g, node = pop(heap)
+            if done[node]:  # closed (a cell on the heap is free)
                 continue
             if node == goal:
                 path = [node]
@@ -156,19 +161,19 @@ class GridPlanner:
                     node = parent[node]
                     path.append(node)
                 return path[::-1]
-            closed[node] = 1
-            for offset, step, through in moves:
+            done[node] = 1
+            for offset, step, t1, t2 in moves:
                 nxt = node + offset
-                if not free[nxt] or closed[nxt]:
+                if done[nxt]:
                     continue
-                if through and not all(free[node + t] for t in through):
+                if t1 is not None and not (free[node + t1] and free[node + t2]):
                     continue
                 g2 = g + step
-                if g2 < cost.get(nxt, math.inf):
+                if g2 < cost[nxt]:
                     cost[nxt] = g2
                     parent[nxt] = node
                     ny, nx = divmod(nxt, width)
-                    heapq.heappush(heap, (g2 + math.hypot(nx - gx, ny - gy), g2, nxt))
+                    push(heap, (g2 + hypot(nx - gx, ny - gy), g2, nxt))
         return None
 
     def _pull_string(self, points: np.ndarray) -> np.ndarray:
