@@ -205,28 +205,13 @@ class SweptRegion:
         near = found.near_path(points, self._geometry()[2])
         if not near.any():
             return hit
-        px, py = points[near, 0], points[near, 1]
-        # p in the future body frame: R(-theta) (p - [x, y])
-        dx = px[None, :] - found.xs[:, None]
-        dy = py[None, :] - found.ys[:, None]
-        c = found.c[:, None]
-        s = found.s[:, None]
-        fx = c * dx + s * dy
-        fy = np.abs(-s * dx + c * dy)
-        along = (fx >= fp.back_x) & (fx <= fp.front_x)
-        along_now = (px >= fp.back_x) & (px <= fp.front_x)
-        ay = np.abs(py)
         # Two ways to be hit, each by a point that is not already there now:
         # the footprint itself reaches it (a contact within the stop distance,
         # e.g. a corner swinging into a jamb), or the footprint widened by the
-        # margin does (the corridor's clearance). A point beside the chair
-        # inside the margin band stays beside it going straight: not a hit.
-        sub = np.zeros(len(px), dtype=bool)
-        for margin in (0.0, self.margin_m):
-            half = fp.width / 2.0 + margin
-            now = along_now & (ay <= half)
-            sub |= (along & (fy <= half)).any(axis=0) & ~now
-        hit[near] = sub
+        # margin (sideways only) does (the corridor's clearance). A point beside
+        # the chair inside the margin band stays beside it going straight: not a hit.
+        boxes = [(fp.back_x, fp.front_x, fp.width / 2.0 + margin) for margin in (0.0, self.margin_m)]
+        hit[near] = found.meets(points[near, 0], points[near, 1], boxes)
         return hit
 
 
@@ -246,6 +231,24 @@ class _Path:
         x0, x1, y0, y1 = self.box
         x, y = points[:, 0], points[:, 1]
         return (x >= x0 - r) & (x <= x1 + r) & (y >= y0 - r) & (y <= y1 + r)
+
+    def meets(self, px: np.ndarray, py: np.ndarray, boxes: Sequence[tuple[float, float, float]]) -> np.ndarray:
+        """For each point (px, py; body frame now), whether some sampled pose puts it inside one of
+        `boxes` (back x, front x, half width: rectangles in the body frame) that is not round it
+        now: a box already round a point at the start does not meet it."""
+        # p in the future body frame: R(-theta) (p - [x, y])
+        dx = px[None, :] - self.xs[:, None]
+        dy = py[None, :] - self.ys[:, None]
+        c = self.c[:, None]
+        s = self.s[:, None]
+        fx = c * dx + s * dy
+        fy = np.abs(-s * dx + c * dy)
+        ay = np.abs(py)
+        met = np.zeros(len(px), dtype=bool)
+        for back, front, half in boxes:
+            now = (px >= back) & (px <= front) & (ay <= half)
+            met |= ((fx >= back) & (fx <= front) & (fy <= half)).any(axis=0) & ~now
+        return met
 
 
 _STEPS = np.arange(0, _TRAVEL_SAMPLES + 1, dtype=float)
@@ -444,20 +447,9 @@ class Governor:
         near = track.near_path(points, reach)
         if not near.any():
             return False
-        px, py = points[near, 0], points[near, 1]
-        c = track.c[:, None]
-        sn = track.s[:, None]
-        dx = px[None, :] - track.xs[:, None]
-        dy = py[None, :] - track.ys[:, None]
-        fx = c * dx + sn * dy
-        fy = np.abs(-sn * dx + c * dy)
-        ay = np.abs(py)
-        for margin in (0.0, widest):
-            back, front, half = fp.back_x - margin, fp.front_x + margin, fp.width / 2.0 + margin
-            now = (px >= back) & (px <= front) & (ay <= half)
-            if (((fx >= back) & (fx <= front) & (fy <= half)).any(axis=0) & ~now).any():
-                return True
-        return False
+        # the footprint itself, then widened by the margin all round
+        boxes = [(fp.back_x - margin, fp.front_x + margin, fp.width / 2.0 + margin) for margin in (0.0, widest)]
+        return bool(track.meets(points[near, 0], points[near, 1], boxes).any())
 
     def travel_m(self, left_m_s: float, right_m_s: float) -> float:
         """How far the fastest footprint point may go before the chair can have stopped:
