@@ -99,8 +99,7 @@ class Escape:
                 order.append(undo)
         for pick in order:
             left, right = moves[pick]
-            self.governor.reset(*moving)
-            tried = self.governor.apply(left, right, ranges, points, explained, fired)
+            tried = self.governor.apply(left, right, ranges, points, explained, fired, moving=moving)
             if not tried.stopped:
                 self._turn_backs += int(self._pick is not None and _UNDOES.get(self._pick) == pick)
                 self._pick = pick

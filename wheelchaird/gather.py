@@ -99,8 +99,7 @@ class GatherTurn:
         else:
             start = (float(wheel_m_s[0]), float(wheel_m_s[1]))
         for side in (self._side, -self._side):
-            self.governor.reset(*start)
-            tried = self.governor.apply(-side * v, side * v, ranges, points, explained, fired)
+            tried = self.governor.apply(-side * v, side * v, ranges, points, explained, fired, moving=start)
             if not tried.stopped:
                 self._side = side
                 self._last_sent = (tried.left_m_s, tried.right_m_s)

@@ -16,7 +16,8 @@ Order of the checks, each on the pair (left, right) in m/s:
    echo's arc across its beam, the arcs of recent echoes kept in the odometry
    frame (`EchoMemory`, aged only while the chair moves), and the map's walls
    at the estimated pose (given by the daemon with the remembered points).
-   The daemon's escape motions (slow turns, reversals) go through `apply` too.
+   The daemon's escape motions (slow turns, reversals) go through `apply` too
+   (its `moving`: judged from the motion the wheels are really in).
 
 A zero command is sent as zero at once: the board ramps the wheels down at
 its ACCEL_LIMIT, and waiting a period to ask for the stop would only add a
@@ -493,11 +494,20 @@ class Governor:
         remembered: np.ndarray | None = None,
         explained: Sequence[bool] | None = None,
         mounts: Sequence[SonarMount] | None = None,
+        moving: tuple[float, float] | None = None,
     ) -> GovernorResult:
         """The command to write this period, given the controller's wish, the latest ranges, the
         remembered echo points (body frame, see `EchoMemory`, with the map's walls) and which
         ranges the map explains (their surfaces are among `remembered`). `mounts`: where each
-        sensor was (body frame now) when its reading was fired, if not where it is mounted."""
+        sensor was (body frame now) when its reading was fired, if not where it is mounted.
+
+        `moving`: the command the wheels are ramping to, when it is not the previous one this
+        governor passed (a non-finite speed: rest, as `reset`). For a motion tried after a refusal
+        (the escape's moves, the gather turn): the refusal's zero reset the ramp to rest while the
+        board still ramps the wheels to the command sent before, so each trial is judged from
+        that real motion. Either way the result is the previous command of the next call."""
+        if moving is not None:
+            self.reset(*moving)
         s = self.settings
         if not (math.isfinite(left_m_s) and math.isfinite(right_m_s)):
             return self._zero("non-finite command")

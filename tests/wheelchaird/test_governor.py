@@ -269,6 +269,25 @@ def test_the_ramp_from_the_present_motion_is_checked_not_only_the_commanded_moti
     assert rolling.apply(-0.1, 0.1, FAR, ahead).stopped
 
 
+def test_apply_moving_judges_the_command_from_the_given_motion_not_the_last_one_passed() -> None:
+    # the acceleration limit starts at `moving`: from 0.2 m/s a stop is 0.1 m/s a period away
+    g = governor(max_accel_m_s2=0.1, period_s=1.0)
+    assert g.apply(0.0, 0.0, FAR).left_m_s == 0.0
+    out = g.apply(0.0, 0.0, FAR, moving=(0.2, 0.2))
+    assert (out.left_m_s, out.right_m_s) == pytest.approx((0.1, 0.1))
+    assert g.previous == (out.left_m_s, out.right_m_s)  # what it passed is the next ramp's start
+    # the ramp starts there too: a turn on the spot is clear from rest, not from a forward roll,
+    # whatever this governor passed last
+    ahead = np.array([[FOOTPRINT.front_x + 0.1, 0.0]])
+    g = governor()
+    assert not g.apply(-0.1, 0.1, FAR, ahead, moving=(0.0, 0.0)).stopped
+    assert g.apply(-0.1, 0.1, FAR, ahead, moving=(0.25, 0.25)).stopped
+    assert not g.apply(-0.1, 0.1, FAR, ahead, moving=(0.0, 0.0)).stopped
+    # a non-finite speed in `moving` counts as rest, as in `reset`
+    from_nan = governor(max_accel_m_s2=0.1).apply(0.2, 0.2, FAR, moving=(math.nan, 0.2))
+    assert (from_nan.left_m_s, from_nan.right_m_s) == pytest.approx((0.1, 0.2))
+
+
 def test_echo_memory_does_not_keep_echoes_the_map_explains() -> None:
     from wheelchaird.governor import EchoMemory
 
