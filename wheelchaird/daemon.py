@@ -442,8 +442,7 @@ class Daemon:
         self.memory.reset()  # its frame is the odometry's, which just jumped
         if self.router is not None:
             self.router.reset()
-        self.gather.reset()
-        self.escape.reset()
+        self._new_episode()
         self.pose_known = True
         log.info("pose_set", x=x, y=y, theta=theta, sd_xy_m=sd_xy_m, sd_theta_rad=sd_theta_rad)
         return {"ok": True, "pose": [x, y, theta]}
@@ -539,9 +538,14 @@ class Daemon:
 
     def _leave_driving(self) -> None:
         self.governor.reset()
-        self.gather.reset()  # a resume starts a new episode: no turn carried over from before the stop
-        self.escape.reset()
+        self._new_episode()  # a resume starts a new episode: no turn carried over from before the stop
         self._board_stop()
+
+    def _new_episode(self) -> None:
+        """Forget the gather turn's and the escape's episode (their counts, side and last move): after a
+        re-pose, a stop or a fault they belong to a chair that is no longer there."""
+        self.gather.reset()
+        self.escape.reset()
 
     # ------------------------------------------------------------------ the cycle
     def _poll(self) -> tuple[Cb405Inputs | None, PicInputs | None]:
@@ -629,8 +633,7 @@ class Daemon:
             log.exception("cycle_error", k=k)
             self.modes.fail(f"cycle raised {type(exc).__name__}: {exc}")
             self.governor.reset()
-            self.gather.reset()
-            self.escape.reset()
+            self._new_episode()
             try:
                 self._board_stop()  # zero, then MODE = STOP: the board as in every other non-driving mode
             except Exception:  # the link's own errors are logged inside; anything else must not stop the loop
