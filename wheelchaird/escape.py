@@ -38,9 +38,8 @@ log = structlog.get_logger(__name__)
 # Refused cycles in a row before the escape, and its wheel speed (m/s).
 ESCAPE_AFTER = 3
 ESCAPE_SPEED_M_S = 0.1
-# The move (index in `Escape._moves`) that undoes each turn: the turn the other way; and how many
-# times in one parked episode the escape may turn back the other way before that turn comes last.
-_UNDOES = {0: 2, 2: 0}
+# How many times in one parked episode the escape may turn back the other way (`_turn_back`)
+# before that turn comes last.
 TURN_BACKS = 10
 
 
@@ -90,10 +89,10 @@ class Escape:
             self._side = 1.0 if phi >= 0.0 else -1.0
         moves = self._moves()
         order = list(range(len(moves)))
+        undo = _turn_back(moves, self._pick)
         if self._pick is not None:
             order.remove(self._pick)
             order.insert(0, self._pick)
-            undo = _UNDOES.get(self._pick)
             if undo is not None and self._turn_backs >= TURN_BACKS:
                 order.remove(undo)  # turned to and fro enough: the turn back only when nothing else gets through
                 order.append(undo)
@@ -101,10 +100,22 @@ class Escape:
             left, right = moves[pick]
             tried = self.governor.apply(left, right, ranges, points, explained, fired, moving=moving)
             if not tried.stopped:
-                self._turn_backs += int(self._pick is not None and _UNDOES.get(self._pick) == pick)
+                self._turn_backs += int(pick == undo)
                 self._pick = pick
                 log.info("escape", left_m_s=tried.left_m_s, right_m_s=tried.right_m_s,
                          after_cycles=self.refused_cycles)
                 return dataclasses.replace(tried, reason=f"escape after {self.refused_cycles} refused cycles"), True
         self.governor.reset()  # nothing sent but the refusal's zero
         return result, False
+
+
+def _turn_back(moves: Sequence[tuple[float, float]], pick: int | None) -> int | None:
+    """The move that undoes `moves[pick]` when that is a turn on the spot: the same turn the other
+    way (its wheels' speeds swapped); None for any other move, or no move."""
+    if pick is None:
+        return None
+    left, right = moves[pick]
+    back = (right, left)
+    if left == right or left != -right or back not in moves:
+        return None
+    return moves.index(back)
