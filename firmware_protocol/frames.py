@@ -9,6 +9,7 @@ frames out (like h11): no I/O here.
 
 from __future__ import annotations
 
+import functools
 import struct
 from collections import deque
 from collections.abc import Callable
@@ -147,26 +148,11 @@ def _check_values(values: tuple[int, ...], most: int) -> None:
         _check_u16(f"values[{i}]", value)
 
 
-_READ_RESPONSE_STRUCTS: dict[int, struct.Struct] = {}
-
-
-_WORDS_STRUCTS: dict[int, struct.Struct] = {}
-
-
-def _read_response_struct(n: int) -> struct.Struct:
-    """The layout of a read response's body with `n` registers (made once per n)."""
-    layout = _READ_RESPONSE_STRUCTS.get(n)
-    if layout is None:
-        layout = _READ_RESPONSE_STRUCTS[n] = struct.Struct(f">BBB{n}H")
-    return layout
-
-
-def _words_struct(n: int) -> struct.Struct:
-    """`n` big-endian u16 words (made once per n)."""
-    layout = _WORDS_STRUCTS.get(n)
-    if layout is None:
-        layout = _WORDS_STRUCTS[n] = struct.Struct(f">{n}H")
-    return layout
+@functools.cache
+def _layout(head: str, words: int) -> struct.Struct:
+    """The big-endian layout of the fields `head` (struct codes) then `words` u16 words, made once
+    per pair (a few dozen at most: the register counts are bounded)."""
+    return struct.Struct(f">{head}{words}H")
 
 
 def _read_response_body(frame: ReadResponse) -> bytes:
@@ -174,7 +160,7 @@ def _read_response_body(frame: ReadResponse) -> bytes:
         raise FrameError(f"a read response uses function 0x03 or 0x04, got {frame.function!r}")
     _check_values(frame.values, MAX_READ_COUNT)
     n = len(frame.values)
-    return _read_response_struct(n).pack(frame.address, frame.function, 2 * n, *frame.values)
+    return _layout("BBB", n).pack(frame.address, frame.function, 2 * n, *frame.values)
 
 
 def encode(frame: Frame) -> bytes:
@@ -307,7 +293,7 @@ def decode_response(raw: Buffer, expect: Request | None = None, *, crc_checked: 
     elif function in _READS:
         if len(data) < 1 or data[0] != len(data) - 1 or data[0] % 2 or not 2 <= data[0] <= 2 * MAX_READ_COUNT:
             raise FrameError(f"read response byte count does not match its {len(data) - 1} value bytes")
-        response = ReadResponse(address, _FUNCTION_CODES[function], _words_struct(data[0] // 2).unpack(data[1:]))
+        response = ReadResponse(address, _FUNCTION_CODES[function], _layout("", data[0] // 2).unpack(data[1:]))
     elif function == FunctionCode.WRITE_SINGLE:
         if len(data) != 4:
             raise FrameError(f"write single response carries 4 data bytes, got {len(data)}")
