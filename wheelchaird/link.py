@@ -166,7 +166,7 @@ class BoardLink:
         self.silence_s = 3.5 * self.char_s if baudrate <= 19200 else 1.75e-3
         self._port: Any = None
         self._last_retried = False
-        self._encoded: tuple[object, bytes] | None = None  # the last request sent and its bytes
+        self._encoded: tuple[object, bytes] | None = None  # the last request encoded and its bytes
         self._decoder = ResponseDecoder()  # one for every attempt, reset at its start
         if open_now:
             self.open()
@@ -262,7 +262,11 @@ class BoardLink:
         return (len(self._encode(request)) + expected_reply_bytes(request)) * self.char_s
 
     def _encode(self, request: object) -> bytes:
-        """encode(request), kept for the same request object (a poll sends one every cycle; frames are frozen)."""
+        """encode(request), kept for the last request object only (frames are frozen, and the one kept
+        is held, so the same object has the same bytes): one transaction's tries and `exchange_s`
+        encode once. A link that sends nothing but its poll cycle after cycle (the PIC's) encodes
+        that constant once for good; the CB405's sends a command after each poll, so each cycle
+        encodes its poll again."""
         last = self._encoded
         if last is not None and last[0] is request:
             return last[1]
