@@ -44,6 +44,7 @@ from bisect import bisect_right
 from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
@@ -206,6 +207,17 @@ class Route:
         return self.at(min(s + lookahead_m, max(stop_at_m, s))), self.length_m - s, off
 
 
+class _GridPath(NamedTuple):
+    """A grid path (`RoutePlanner._cells`) and what it was found on: the clearance with the echoes,
+    the echoes snapped to half a cell (None: none) and their codes (`_snap`), the map's field to the goal."""
+
+    cells: list[int]
+    clear: np.ndarray
+    obs: np.ndarray | None
+    codes: np.ndarray
+    static: CostField
+
+
 class RoutePlanner:
     """The map's grid, static costs, doors and graph, built once; `plan(start, goal, obstacles)` as often as needed."""
 
@@ -301,12 +313,13 @@ class RoutePlanner:
             return self.fields.field((key,), goal_i, self._map_factor)
         return self.fields.field((key,), goal_i, lambda: self._factor(clear))
 
-    def _cells(self, start_xy: np.ndarray, goal_xy: np.ndarray, obstacles: np.ndarray | None
-               ) -> tuple[list[int], np.ndarray, np.ndarray | None] | None:
+    def _cells(self, start_xy: np.ndarray, goal_xy: np.ndarray, obstacles: np.ndarray | None) -> _GridPath | None:
+        """The cheapest grid path from start to goal round the echoes, with what it was found on
+        (None: no way, or a non-finite end)."""
         s = self.settings
         if not (np.all(np.isfinite(start_xy)) and np.all(np.isfinite(goal_xy))):
             return None
-        obs = self._obstacles(obstacles)
+        codes, obs = self._snap(obstacles)
         clear = self.grid.with_obstacles(obs, s.obstacle_radius_m)
         gx, gy = self.cell_of(goal_xy)
         if clear[gy, gx] <= s.cell_m * math.sqrt(0.5):
@@ -320,7 +333,7 @@ class RoutePlanner:
             cells = self._path_round(goal_i, start_i, obs, clear, static)
         if cells is None:
             return None
-        return cells, clear, obs
+        return _GridPath(cells, clear, obs, codes, static)
 
     def _path_round(self, goal_i: int, start_i: int, obs: np.ndarray, clear: np.ndarray,
                     static: CostField) -> list[int] | None:
@@ -372,15 +385,13 @@ class RoutePlanner:
         found = self._cells(start_xy, goal_xy, obstacles)
         if found is None:
             return None
-        cells, clear, obs = found
+        cells, clear, obs, codes, static = found
         ij = np.column_stack(np.divmod(np.asarray(cells), self.nx))  # (iy, ix)
         pts = self.origin + self.settings.cell_m * ij[:, ::-1].astype(float)
         pts[0], pts[-1] = start_xy, goal_xy
         plain = self._pull_string(pts, ij, clear)
         route, fallback = self._shaped(plain, clear, obs, entered)
-        static = self.fields.cached((b"",), int(cells[-1]))  # the map's field to this goal, as used now
-        assert static is not None
-        route.basis_of = lambda: self._basis(route, cells, pts, clear, obs, fallback, static)
+        route.basis_of = lambda: self._basis(route, cells, pts, clear, codes, fallback, static)
         return route
 
     def _shaped(self, plain: np.ndarray, clear: np.ndarray, obs: np.ndarray | None,
@@ -401,14 +412,6 @@ class RoutePlanner:
                 return Route(shaped, gates=gates, misfit_m=misfit), False
         return Route(plain, misfit_m=self.fit.first_misfit(plain, clear, obs, r)), False
 
-    def _codes(self, obs: np.ndarray | None) -> np.ndarray:
-        """Snapped echo points (`_obstacles`) as sorted integer codes, one per point."""
-        if obs is None:
-            return np.zeros(0, dtype=np.int64)
-        if self._snapped is not None and obs is self._snapped[2]:
-            return self._snapped[1]  # the codes it was decoded from
-        return np.unique(_code(np.rint(obs / (self.settings.cell_m / 2.0))))
-
     def _decode(self, codes: np.ndarray) -> np.ndarray:
         """The points (world, m) of integer codes (`_code` of half-cell multiples)."""
         q = self.settings.cell_m / 2.0
@@ -416,7 +419,7 @@ class RoutePlanner:
         return np.column_stack([hi, codes - hi * (1 << 32)]).astype(float) * q
 
     def _basis(self, route: Route, cells: list[int], pts: np.ndarray, clear: np.ndarray,
-               obs: np.ndarray | None, fallback: bool, static: CostField) -> RouteBasis:
+               codes: np.ndarray, fallback: bool, static: CostField) -> RouteBasis:
         flat = np.asarray(cells, dtype=np.int64)
         iy, ix = np.divmod(flat, self.nx)
         steps = np.hypot(np.diff(ix), np.diff(iy))
@@ -430,7 +433,7 @@ class RoutePlanner:
         i = np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n) + 1
         along = legs[:-1][leg] + d[leg] * (i / n[leg])[:, None]
         near = np.concatenate([legs[:1], along, pts])
-        return RouteBasis(self._codes(obs), flat, cost, (int(ix[0]), int(iy[0])), static, near, fallback)
+        return RouteBasis(codes, flat, cost, (int(ix[0]), int(iy[0])), static, near, fallback)
 
     def judge(self, route: Route, obstacles: np.ndarray | None) -> str:
         """Whether `route`, planned on its basis, is still what a plan from its start would choose

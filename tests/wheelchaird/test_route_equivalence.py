@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from wheelchaird.route import Route, RoutePlanner
+from wheelchaird.route import Route, RoutePlanner, _code
 from wheelchaird.route_fit import FootprintCheck
 from wheelchaird.route_grid import ClearanceGrid
 
@@ -150,7 +150,7 @@ def _grid_path(planner: RoutePlanner) -> tuple[np.ndarray, np.ndarray, np.ndarra
     """(points, cells (iy, ix), the map's clearance) of the grid path across `_PULL_WALLS`'s room,
     as `plan` hands them to string pulling."""
     start, goal = np.array([0.7, 0.8]), np.array([7.2, 5.2])
-    cells, clear, _ = planner._cells(start, goal, None)
+    cells, clear = planner._cells(start, goal, None)[:2]
     ij = np.column_stack(np.divmod(np.asarray(cells), planner.nx))
     pts = planner.origin + planner.settings.cell_m * ij[:, ::-1].astype(float)
     pts[0], pts[-1] = start, goal
@@ -207,7 +207,8 @@ def _judge_by_tree(planner: RoutePlanner, route: Route, obstacles: np.ndarray) -
     """`RoutePlanner.judge` as it was: echo codes through `_obstacles`, the points that went
     asked of a k-d tree for every cell of their window."""
     basis = route.basis
-    codes = planner._codes(planner._obstacles(obstacles))
+    obs = planner._obstacles(obstacles)  # the snapped points, coded again
+    codes = np.unique(_code(np.rint(obs / (planner.settings.cell_m / 2.0)))) if obs is not None else np.zeros(0, np.int64)
     added = np.setdiff1d(codes, basis.codes, assume_unique=True)
     if len(added):
         d, _ = cKDTree(basis.near).query(planner._decode(added), distance_upper_bound=planner.touch_m)
@@ -354,7 +355,7 @@ def test_string_pulling_in_batches_keeps_the_points_all_lines_at_once_kept() -> 
         found = planner._cells(start, goal, echoes if len(echoes) else None)
         if found is None:
             continue
-        cells, clear, _ = found
+        cells, clear = found.cells, found.clear
         ij = np.column_stack(np.divmod(np.asarray(cells), planner.nx))
         pts = planner.origin + planner.settings.cell_m * ij[:, ::-1].astype(float)
         pts[0], pts[-1] = start, goal
