@@ -431,9 +431,11 @@ class Emulator:
         now = self.sync()
         deadline = math.inf if timeout_s is None else now + max(0.0, timeout_s)
         stalls = 0  # rounds in a row that did not move time
-        while line.in_waiting < size:
+        while True:  # each instant the read reaches: unplugged raises, enough bytes end it
             if line.faults and line.unplugged(now):
                 raise serial.SerialException(f"sim://{board}: unplugged")
+            if line.in_waiting >= size:
+                break
             target = line.arrival_time_of(size - line.in_waiting)
             if math.isinf(target):
                 if line.next_event_time() == math.inf and math.isinf(deadline):
@@ -453,8 +455,6 @@ class Emulator:
                 stalls = 0
             self.advance_to(target)
             now = self.clock.now()
-        if line.faults and line.unplugged(now):
-            raise serial.SerialException(f"sim://{board}: unplugged")
         return line.master_read(size)
 
     def port_in_waiting(self, board: str) -> int:
