@@ -15,7 +15,16 @@ emulator's `truth`), and prints, per scenario family (the file name before
 worst corner's displacement (estimated corner to true corner, in metres),
 the share of cycles over the margin, and that displacement over the
 estimate's own figure sd_xy + reach * sd_theta (how far the covariance
-under-states the error). Figures to read, not asserts.
+under-states the error).
+
+Then where it matters: the cycles in which the true footprint is within
+`--near` (10 cm) of a mapped surface (the map's walls and known furniture,
+as the map file the run names), and among them those in which the estimate
+over-states that clearance by more than the margin (the footprint placed by
+the estimate is farther from the map than the true one by more than 5 cm):
+there a motion the map-wall check passes can bring the true footprint into
+that surface unless a beam or a remembered echo holds it. Figures to read,
+not asserts.
 """
 
 from __future__ import annotations
@@ -28,6 +37,8 @@ from pathlib import Path
 
 import numpy as np
 
+from wheelchaird.evaluate.geometry import Box, Scene, footprint_clearance
+from wheelchaird.evaluate.scene import scene_from_files
 from wheelchaird.governor import Footprint, GovernorSettings
 
 
@@ -72,12 +83,45 @@ def read(folder: Path) -> dict[str, list[tuple[float, float]]]:
     return out
 
 
+def map_clearances(folder: Path) -> dict[str, np.ndarray]:
+    """Per family: (true, estimated) clearance of the footprint to the mapped surfaces (the map the
+    run's start record names: walls and known polygons, no unmapped obstacle), one row a cycle."""
+    out: dict[str, list[np.ndarray]] = defaultdict(list)
+    scenes: dict[str, Scene] = {}
+    for path in sorted(folder.glob("*.jsonl")):
+        box, map_path, poses, truths = None, None, [], []
+        with path.open() as fh:
+            for line in fh:
+                rec = json.loads(line)
+                if rec.get("type") == "start":
+                    fp = rec["footprint"]
+                    box = Box.from_footprint(float(fp["length"]), float(fp["width"]), float(fp["axle_to_back"]))
+                    map_path = rec.get("map")
+                elif rec.get("type") == "cycle" and "truth" in rec and rec.get("pose") is not None:
+                    pose = np.array(rec["pose"], dtype=float)
+                    if np.all(np.isfinite(pose)):
+                        poses.append(pose)
+                        truths.append(np.array(rec["truth"], dtype=float))
+        if box is None or not map_path or not poses or not Path(map_path).is_file():
+            continue
+        if map_path not in scenes:
+            whole = scene_from_files(map_path=map_path)
+            scenes[map_path] = Scene(walls=whole.walls, polygons=whole.polygons)
+        scene = scenes[map_path]
+        true = footprint_clearance(scene, box, np.array(truths))
+        est = footprint_clearance(scene, box, np.array(poses))
+        out[family(path.name)].append(np.column_stack([true, est]))
+    return {name: np.concatenate(rows) for name, rows in out.items()}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("telemetry", type=Path, help="a folder of telemetry .jsonl files (wheelchair-eval's OUT/telemetry)")
     margin = GovernorSettings().lateral_margin_m
     parser.add_argument("--margin", type=float, default=margin,
                         help=f"the governor's map-wall margin, m (default its lateral_margin_m, {margin})")
+    parser.add_argument("--near", type=float, default=0.10,
+                        help="true clearance to the map (m) under which a cycle counts as near it (default 0.10)")
     args = parser.parse_args()
     data = read(args.telemetry)
     if not data:
@@ -91,6 +135,17 @@ def main() -> None:
         p = np.percentile(err, [50, 90, 99, 100])
         print(f"{name:8} {len(err):7d} {p[0]:7.3f} {p[1]:7.3f} {p[2]:7.3f} {p[3]:7.3f} {np.mean(err > args.margin):8.1%}"
               f" {np.mean(err > 2 * args.margin):6.1%}  {np.percentile(ratio, 50):11.2f} {np.percentile(ratio, 99):4.2f}")
+    near = map_clearances(args.telemetry)
+    print(f"\ncycles with the true footprint within {args.near:.2f} m of a mapped surface; of those, the estimate "
+          f"farther from the map than the truth by more than the margin")
+    print(f"{'family':8} {'cycles':>7} {'near':>6} {'over':>5} {'share':>6}  least true  worst over-statement (m)")
+    for name in sorted(near):
+        true, est = near[name][:, 0], near[name][:, 1]
+        close = true < args.near
+        over = close & (est - true > args.margin)
+        worst = float((est - true)[close].max()) if close.any() else float("nan")
+        print(f"{name:8} {len(true):7d} {int(close.sum()):6d} {int(over.sum()):5d} {over.sum() / max(close.sum(), 1):6.1%}"
+              f"  {float(true.min()):10.3f}  {worst:8.3f}")
 
 
 if __name__ == "__main__":

@@ -37,3 +37,19 @@ def test_a_heading_error_moves_the_front_corners_most(tmp_path: Path) -> None:
     assert err == pytest.approx(2 * reach * math.sin(0.05))
     corners = bench.corners_of(FOOTPRINT)
     assert np.allclose(bench.placed(np.array([0.0, 0.0, math.pi / 2]), corners)[0], [-0.325, 0.8])
+
+
+def test_the_map_clearances_are_the_footprints_to_the_named_map(tmp_path: Path) -> None:
+    # the chair facing east with its back 0.2 m from the west wall (x = -4): the truth 4 cm nearer
+    # than the estimate, so the estimate over-states the clearance by 4 cm
+    bench = load_benchmark("corner_error")
+    root = Path(__file__).resolve().parents[1]
+    start = {"type": "start", "footprint": FOOTPRINT, "map": str(root / "config" / "maps" / "two-rooms-085.toml")}
+    cycles = [{"type": "cycle", "k": 0, "pose": [-3.5, 0.0, 0.0], "truth": [-3.54, 0.0, 0.0], "cov": None},
+              {"type": "cycle", "k": 1, "pose": [-2.0, 0.0, 0.0], "truth": [-2.0, 0.0, 0.0]}]
+    (tmp_path / "door085-x-seed1.jsonl").write_text("\n".join(json.dumps(r) for r in [start, *cycles]) + "\n")
+    rows = bench.map_clearances(tmp_path)["doors"]
+    assert rows.shape == (2, 2)
+    assert rows[0] == pytest.approx([0.16, 0.20])  # back edge 0.3 m behind the axle
+    jamb = math.hypot(1.2, 0.425 - 0.325)  # front-left corner at x = -1.2 to the door's jamb (0, 0.425)
+    assert rows[1] == pytest.approx([jamb, jamb])
