@@ -23,8 +23,12 @@ as the map file the run names), and among them those in which the estimate
 over-states that clearance by more than the margin (the footprint placed by
 the estimate is farther from the map than the true one by more than 5 cm):
 there a motion the map-wall check passes can bring the true footprint into
-that surface unless a beam or a remembered echo holds it. Figures to read,
-not asserts.
+that surface unless a beam or a remembered echo holds it.
+
+Last, the heading alone: the cycles whose heading error exceeds `--heading`
+(0.1 rad) and 3 of the estimate's own heading SDs (a sure estimate that is
+wrong, the blind corners' worst case), and in how many runs. Figures to
+read, not asserts.
 """
 
 from __future__ import annotations
@@ -83,6 +87,25 @@ def read(folder: Path) -> dict[str, list[tuple[float, float]]]:
     return out
 
 
+def heading_errors(folder: Path) -> dict[str, list[np.ndarray]]:
+    """Per family, one array per run: (|heading error|, the estimate's heading SD) of each cycle."""
+    out: dict[str, list[np.ndarray]] = defaultdict(list)
+    for path in sorted(folder.glob("*.jsonl")):
+        rows = []
+        with path.open() as fh:
+            for line in fh:
+                rec = json.loads(line)
+                if rec.get("type") != "cycle" or "truth" not in rec or rec.get("cov") is None:
+                    continue
+                pose, cov = rec["pose"], rec["cov"]
+                if not (all(math.isfinite(v) for v in pose) and math.isfinite(cov[2][2])):
+                    continue
+                rows.append((abs(math.remainder(pose[2] - rec["truth"][2], math.tau)), math.sqrt(max(cov[2][2], 0.0))))
+        if rows:
+            out[family(path.name)].append(np.array(rows))
+    return out
+
+
 def map_clearances(folder: Path) -> dict[str, np.ndarray]:
     """Per family: (true, estimated) clearance of the footprint to the mapped surfaces (the map the
     run's start record names: walls and known polygons, no unmapped obstacle), one row a cycle."""
@@ -120,6 +143,8 @@ def main() -> None:
     margin = GovernorSettings().lateral_margin_m
     parser.add_argument("--margin", type=float, default=margin,
                         help=f"the governor's map-wall margin, m (default its lateral_margin_m, {margin})")
+    parser.add_argument("--heading", type=float, default=0.10,
+                        help="heading error (rad) above which a cycle counts, if also above 3 SDs (default 0.10)")
     parser.add_argument("--near", type=float, default=0.10,
                         help="true clearance to the map (m) under which a cycle counts as near it (default 0.10)")
     args = parser.parse_args()
@@ -146,6 +171,16 @@ def main() -> None:
         worst = float((est - true)[close].max()) if close.any() else float("nan")
         print(f"{name:8} {len(true):7d} {int(close.sum()):6d} {int(over.sum()):5d} {over.sum() / max(close.sum(), 1):6.1%}"
               f"  {float(true.min()):10.3f}  {worst:8.3f}")
+    headings = heading_errors(args.telemetry)
+    print(f"\ncycles whose heading error exceeds {args.heading:.2f} rad and 3 of the estimate's own SDs")
+    print(f"{'family':8} {'runs':>5} {'cycles':>7} {'over':>5} {'in runs':>8}  worst error (rad) at SD")
+    for name in sorted(headings):
+        runs = headings[name]
+        flags = [(run[:, 0] > args.heading) & (run[:, 0] > 3.0 * run[:, 1]) for run in runs]
+        every = np.concatenate(runs)
+        worst = int(np.argmax(every[:, 0]))
+        print(f"{name:8} {len(runs):5d} {len(every):7d} {int(sum(f.sum() for f in flags)):5d} {sum(bool(f.any()) for f in flags):8d}"
+              f"  {every[worst, 0]:.3f} at {every[worst, 1]:.3f}")
 
 
 if __name__ == "__main__":

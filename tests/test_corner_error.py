@@ -53,3 +53,16 @@ def test_the_map_clearances_are_the_footprints_to_the_named_map(tmp_path: Path) 
     assert rows[0] == pytest.approx([0.16, 0.20])  # back edge 0.3 m behind the axle
     jamb = math.hypot(1.2, 0.425 - 0.325)  # front-left corner at x = -1.2 to the door's jamb (0, 0.425)
     assert rows[1] == pytest.approx([jamb, jamb])
+
+
+def test_the_heading_errors_are_wrapped_and_paired_with_their_sd(tmp_path: Path) -> None:
+    bench = load_benchmark("corner_error")
+    start = {"type": "start", "footprint": FOOTPRINT}
+    sd = 0.02
+    cov = [[1e-4, 0.0, 0.0], [0.0, 1e-4, 0.0], [0.0, 0.0, sd * sd]]
+    cycles = [{"type": "cycle", "k": 0, "pose": [0.0, 0.0, math.pi - 0.05], "truth": [0.0, 0.0, -math.pi + 0.1], "cov": cov},
+              {"type": "cycle", "k": 1, "pose": [0.0, 0.0, 0.0], "truth": [0.0, 0.0, 0.01], "cov": cov}]
+    (tmp_path / "paper-x-seed1.jsonl").write_text("\n".join(json.dumps(r) for r in [start, *cycles]) + "\n")
+    (run,) = bench.heading_errors(tmp_path)["paper"]
+    assert run[:, 0] == pytest.approx([0.15, 0.01])  # across the +-pi seam: 0.15 rad, not 2 pi - 0.15
+    assert run[:, 1] == pytest.approx([sd, sd])
