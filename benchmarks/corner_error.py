@@ -27,8 +27,13 @@ that surface unless a beam or a remembered echo holds it.
 
 Last, the heading alone: the cycles whose heading error exceeds `--heading`
 (0.1 rad) and 3 of the estimate's own heading SDs (a sure estimate that is
-wrong, the blind corners' worst case), and in how many runs. Figures to
-read, not asserts.
+wrong, the blind corners' worst case), and in how many runs. The record's
+`truth` is taken when the cycle is recorded, about `latency_ms` after the
+boards were read, while the estimate is of the instant they were read: in a
+fast turn that alone is up to 0.05 rad. So the table counts them twice:
+as recorded, and with the truth's heading taken back by the turn rate
+(the odometry's, over the next cycle) times the latency. Figures to read,
+not asserts.
 """
 
 from __future__ import annotations
@@ -88,19 +93,31 @@ def read(folder: Path) -> dict[str, list[tuple[float, float]]]:
 
 
 def heading_errors(folder: Path) -> dict[str, list[np.ndarray]]:
-    """Per family, one array per run: (|heading error|, the estimate's heading SD) of each cycle."""
+    """Per family, one array per run: (|heading error| as recorded, the estimate's heading SD,
+    |heading error| with the truth taken back to the poll: its heading less the turn rate times
+    `latency_ms`) of each cycle. The turn rate is the odometry's over the next cycle (0 for the last)."""
     out: dict[str, list[np.ndarray]] = defaultdict(list)
     for path in sorted(folder.glob("*.jsonl")):
-        rows = []
+        cycles = []
         with path.open() as fh:
             for line in fh:
                 rec = json.loads(line)
-                if rec.get("type") != "cycle" or "truth" not in rec or rec.get("cov") is None:
-                    continue
-                pose, cov = rec["pose"], rec["cov"]
-                if not (all(math.isfinite(v) for v in pose) and math.isfinite(cov[2][2])):
-                    continue
-                rows.append((abs(math.remainder(pose[2] - rec["truth"][2], math.tau)), math.sqrt(max(cov[2][2], 0.0))))
+                if rec.get("type") == "cycle":
+                    cycles.append(rec)
+        rows = []
+        for i, rec in enumerate(cycles):
+            if "truth" not in rec or rec.get("cov") is None or rec.get("pose") is None:
+                continue
+            pose, cov = rec["pose"], rec["cov"]
+            if not (all(math.isfinite(v) for v in pose) and math.isfinite(cov[2][2])):
+                continue
+            rate = 0.0
+            nxt = cycles[i + 1] if i + 1 < len(cycles) else None
+            if nxt is not None and rec.get("odom") and nxt.get("odom") and nxt["t"] > rec["t"]:
+                rate = math.remainder(nxt["odom"][2] - rec["odom"][2], math.tau) / (nxt["t"] - rec["t"])
+            lag = (rec.get("latency_ms") or 0.0) / 1000.0
+            error = math.remainder(pose[2] - rec["truth"][2], math.tau)
+            rows.append((abs(error), math.sqrt(max(cov[2][2], 0.0)), abs(math.remainder(error + rate * lag, math.tau))))
         if rows:
             out[family(path.name)].append(np.array(rows))
     return out
@@ -172,15 +189,19 @@ def main() -> None:
         print(f"{name:8} {len(true):7d} {int(close.sum()):6d} {int(over.sum()):5d} {over.sum() / max(close.sum(), 1):6.1%}"
               f"  {float(true.min()):10.3f}  {worst:8.3f}")
     headings = heading_errors(args.telemetry)
-    print(f"\ncycles whose heading error exceeds {args.heading:.2f} rad and 3 of the estimate's own SDs")
-    print(f"{'family':8} {'runs':>5} {'cycles':>7} {'over':>5} {'in runs':>8}  worst error (rad) at SD")
+    print(f"\ncycles whose heading error exceeds {args.heading:.2f} rad and 3 of the estimate's own SDs: as recorded, "
+          f"and with the truth taken back to the poll (turn rate x latency)")
+    print(f"{'family':8} {'runs':>5} {'cycles':>7} {'over':>5} {'in runs':>8} {'at poll':>8} {'in runs':>8}"
+          f"  worst at the poll (rad) at SD")
     for name in sorted(headings):
         runs = headings[name]
         flags = [(run[:, 0] > args.heading) & (run[:, 0] > 3.0 * run[:, 1]) for run in runs]
+        polled = [(run[:, 2] > args.heading) & (run[:, 2] > 3.0 * run[:, 1]) for run in runs]
         every = np.concatenate(runs)
-        worst = int(np.argmax(every[:, 0]))
+        worst = int(np.argmax(every[:, 2]))
         print(f"{name:8} {len(runs):5d} {len(every):7d} {int(sum(f.sum() for f in flags)):5d} {sum(bool(f.any()) for f in flags):8d}"
-              f"  {every[worst, 0]:.3f} at {every[worst, 1]:.3f}")
+              f" {int(sum(f.sum() for f in polled)):8d} {sum(bool(f.any()) for f in polled):8d}"
+              f"  {every[worst, 2]:.3f} at {every[worst, 1]:.3f}")
 
 
 if __name__ == "__main__":

@@ -60,9 +60,14 @@ def test_the_heading_errors_are_wrapped_and_paired_with_their_sd(tmp_path: Path)
     start = {"type": "start", "footprint": FOOTPRINT}
     sd = 0.02
     cov = [[1e-4, 0.0, 0.0], [0.0, 1e-4, 0.0], [0.0, 0.0, sd * sd]]
-    cycles = [{"type": "cycle", "k": 0, "pose": [0.0, 0.0, math.pi - 0.05], "truth": [0.0, 0.0, -math.pi + 0.1], "cov": cov},
-              {"type": "cycle", "k": 1, "pose": [0.0, 0.0, 0.0], "truth": [0.0, 0.0, 0.01], "cov": cov}]
+    # turning at 0.5 rad/s (the odometry's heading over the next second), the truth taken 100 ms late
+    cycles = [{"type": "cycle", "k": 0, "t": 0.0, "pose": [0.0, 0.0, math.pi - 0.05], "truth": [0.0, 0.0, -math.pi + 0.1],
+               "cov": cov, "odom": [0.0, 0.0, 3.0], "latency_ms": 100.0},
+              {"type": "cycle", "k": 1, "t": 1.0, "pose": [0.0, 0.0, 0.0], "truth": [0.0, 0.0, 0.01], "cov": cov,
+               "odom": [0.0, 0.0, 3.5 - 2 * math.pi]}]
     (tmp_path / "paper-x-seed1.jsonl").write_text("\n".join(json.dumps(r) for r in [start, *cycles]) + "\n")
     (run,) = bench.heading_errors(tmp_path)["paper"]
     assert run[:, 0] == pytest.approx([0.15, 0.01])  # across the +-pi seam: 0.15 rad, not 2 pi - 0.15
     assert run[:, 1] == pytest.approx([sd, sd])
+    # the truth 0.05 rad further round than at the poll: 0.10 rad off there; the last cycle has no rate
+    assert run[:, 2] == pytest.approx([0.10, 0.01])
