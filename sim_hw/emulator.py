@@ -255,7 +255,10 @@ class Emulator:
         An instant where nothing but bytes arrive (`t` itself, before any
         event) moves the clock and the lines only: the world and the boards
         are moved when something next happens, or when they are looked at
-        (`world`, `cb405`, `pic`, `true_pose()`, ...), in the same steps.
+        (`world`, `cb405`, `pic`, `true_pose()`, ...), in the same steps as
+        if they had been moved at once. A look is itself such an instant:
+        the world's physics step ends there, so looking at other instants
+        moves it in other steps (the same pose to a few ulps, not the bit).
         """
         if not math.isfinite(t):
             raise EmulatorError(f"emulator: cannot advance to {t!r}")
