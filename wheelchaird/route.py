@@ -250,10 +250,6 @@ class RoutePlanner:
     def cell_of(self, xy: tuple[float, float] | np.ndarray) -> tuple[int, int]:
         return self.grid.cell_of(xy)
 
-    def _obstacles(self, obstacles: np.ndarray | None) -> np.ndarray | None:
-        """Echo points snapped to half a cell (so one cost grid serves the cycles that heard the same)."""
-        return self._snap(obstacles)[1]
-
     def _snap(self, obstacles: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None]:
         """(the sorted integer codes of the echo points snapped to half a cell, those points; None
         when there are none), read-only; the last echoes' are kept: a cycle's skip rule and its plan
@@ -273,7 +269,7 @@ class RoutePlanner:
 
     def clearance(self, obstacles: np.ndarray | None = None) -> np.ndarray:
         """The clearance grid (capped) with the given obstacle points (world frame) added."""
-        return self.grid.with_obstacles(self._obstacles(obstacles), self.settings.obstacle_radius_m)
+        return self.grid.with_obstacles(self._snap(obstacles)[1], self.settings.obstacle_radius_m)
 
     def _factor(self, clear: np.ndarray) -> np.ndarray:
         """The cost factor of entering each cell."""
@@ -307,11 +303,9 @@ class RoutePlanner:
             self._static_factor.setflags(write=False)
         return self._static_factor
 
-    def _field(self, goal_i: int, obs: np.ndarray | None, clear: np.ndarray) -> CostField:
-        key = b"" if obs is None else obs.tobytes()
-        if obs is None and clear is self.map_clearance:
-            return self.fields.field((key,), goal_i, self._map_factor)
-        return self.fields.field((key,), goal_i, lambda: self._factor(clear))
+    def _field(self, goal_i: int) -> CostField:
+        """The map's cost-to-go field to flat cell `goal_i` (kept: a goal's field is one search)."""
+        return self.fields.field((b"",), goal_i, self._map_factor)
 
     def _cells(self, start_xy: np.ndarray, goal_xy: np.ndarray, obstacles: np.ndarray | None) -> _GridPath | None:
         """The cheapest grid path from start to goal round the echoes, with what it was found on
@@ -326,7 +320,7 @@ class RoutePlanner:
             return None
         sx, sy = self.cell_of(start_xy)
         goal_i, start_i = gy * self.nx + gx, sy * self.nx + sx
-        static = self._field(goal_i, None, self.map_clearance)
+        static = self._field(goal_i)
         if obs is None or not static.reachable(start_i):
             cells = static.path(start_i)  # echoes only add cost: what the map cannot reach stays so
         else:

@@ -148,7 +148,7 @@ def test_the_cost_to_go_field_is_the_cheapest_way_and_its_path_costs_that() -> N
     clear = planner.clearance()
     factor = planner._factor(clear)
     goal, start = planner.cell_of((7.0, 3.2)), planner.cell_of((1.0, 2.9))
-    field = planner._field(goal[1] * planner.nx + goal[0], None, clear)
+    field = planner._field(goal[1] * planner.nx + goal[0])  # the map's: `clear` has no echoes
     cells = field.path(start[1] * planner.nx + start[0])
     assert cells is not None and cells[-1] == goal[1] * planner.nx + goal[0]
     expected = _reference_cost(factor, start, goal)
@@ -317,8 +317,7 @@ def test_a_closed_room_has_no_route_and_costs_no_more_than_an_open_one() -> None
     closed = RoutePlanner(_segments(ROOM + [((4.0, 0.0), (4.0, 6.0))]), [])
     assert not closed.reachable((1.0, 3.0), (7.0, 3.0))
     assert closed.reachable((1.0, 3.0), (2.0, 5.0))
-    field = closed._field(closed.cell_of((7.0, 3.0))[1] * closed.nx + closed.cell_of((7.0, 3.0))[0], None,
-                          closed.clearance())
+    field = closed._field(closed.cell_of((7.0, 3.0))[1] * closed.nx + closed.cell_of((7.0, 3.0))[0])
     assert np.isfinite(field.cost).sum() < 0.6 * field.cost.size  # only the goal's room was searched
 
 
@@ -409,7 +408,7 @@ def test_a_skipped_replan_is_one_whose_echoes_change_neither_the_best_cost_nor_t
         factor = planner._factor(clear)
         fresh = planner._cells(np.array(start), np.array(goal), after)
         now = _path_cost(planner, route.basis.cells, factor)
-        fits = planner.fit.first_misfit(route.points, clear, planner._obstacles(after),
+        fits = planner.fit.first_misfit(route.points, clear, planner._snap(after)[1],
                                         planner.settings.obstacle_radius_m) is None
         if verdict == "same":
             assert fresh is not None

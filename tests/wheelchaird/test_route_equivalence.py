@@ -207,7 +207,7 @@ def _judge_by_tree(planner: RoutePlanner, route: Route, obstacles: np.ndarray) -
     """`RoutePlanner.judge` as it was: echo codes through `_obstacles`, the points that went
     asked of a k-d tree for every cell of their window."""
     basis = route.basis
-    obs = planner._obstacles(obstacles)  # the snapped points, coded again
+    obs = planner._snap(obstacles)[1]  # the snapped points, coded again
     codes = np.unique(_code(np.rint(obs / (planner.settings.cell_m / 2.0)))) if obs is not None else np.zeros(0, np.int64)
     added = np.setdiff1d(codes, basis.codes, assume_unique=True)
     if len(added):
@@ -423,7 +423,7 @@ def test_the_rectangle_check_reads_the_grid_as_it_did() -> None:
         pts = rng.uniform([-1.5, -1.5], [9.5, 7.5], (int(rng.integers(2, 7)), 2)) if k % 5 == 0 else \
             np.vstack([rng.uniform([0.8, 0.8], [3.2, 5.2]), [3.2, 3.0], [4.8, 3.0], rng.uniform([5.0, 0.8], [7.2, 5.2])])
         echoes = rng.uniform([0.5, 0.5], [7.5, 5.5], (int(rng.integers(0, 12)), 2)) if k % 2 else None
-        clear, obs = planner.clearance(echoes), planner._obstacles(echoes)
+        clear, obs = planner.clearance(echoes), planner._snap(echoes)[1]
         got = planner.fit.first_misfit(pts, clear, obs, planner.settings.obstacle_radius_m)
         assert got == _first_misfit_2d(planner.fit, pts, clear, obs, planner.settings.obstacle_radius_m), f"case {k}"
         seen["fits" if got is None else "misfit"] += 1
