@@ -1,4 +1,4 @@
-"""How far off the estimate places the chair's corners: the gap between the governor's map-wall margin and the estimate.
+"""How far off the estimate places the chair's corners and heading, and how near the map that is: the map-wall margin's gap.
 
     .venv/bin/wheelchair-eval run config/scenarios/doors/*.toml config/scenarios/drift/*.toml \
         config/scenarios/paper-*.toml --first-seed 5000 --seeds 5 --out /tmp/ev   # docs/safety.md's 155 runs

@@ -10,8 +10,8 @@ surfaces.
 
 from __future__ import annotations
 
+import functools
 import math
-from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -21,10 +21,6 @@ import numpy as np
 # junction is not a corner and does not echo.
 _COLLINEAR_RAD = math.radians(5.0)
 _SAME_POINT_M = 1e-6
-# The Surfaces build_surfaces last returned, by their segments and circles, the oldest first.
-_RECENT: OrderedDict[tuple[tuple[tuple[float, float, float, float, str], ...], tuple[tuple[float, float, float, str], ...]],
-                     Surfaces] = OrderedDict()
-_RECENT_KEPT = 8
 
 
 @dataclass(frozen=True)
@@ -83,18 +79,17 @@ def build_surfaces(
     segments and circles give the same (read-only) Surfaces as the last few
     calls did: every run of a process in one world shares them.
     """
-    key = (
+    return _built(
         tuple((float(a[0]), float(a[1]), float(b[0]), float(b[1]), str(name)) for a, b, name in segments),
         tuple((float(x), float(y), float(r), str(name)) for x, y, r, name in circles),
     )
-    surfaces = _RECENT.get(key)
-    if surfaces is None:
-        surfaces = _RECENT[key] = _build_surfaces(segments, circles)
-        while len(_RECENT) > _RECENT_KEPT:
-            _RECENT.popitem(last=False)
-    else:
-        _RECENT.move_to_end(key)
-    return surfaces
+
+
+@functools.lru_cache(maxsize=8)
+def _built(segments: tuple[tuple[float, float, float, float, str], ...],
+           circles: tuple[tuple[float, float, float, str], ...]) -> Surfaces:
+    """`build_surfaces` of segments and circles as plain tuples, kept for the last few."""
+    return _build_surfaces([((x1, y1), (x2, y2), name) for x1, y1, x2, y2, name in segments], circles)
 
 
 def _build_surfaces(

@@ -12,8 +12,8 @@ the cells near them (`with_obstacles`). Pure computation, no I/O.
 
 from __future__ import annotations
 
+import functools
 import math
-from collections import OrderedDict
 
 import numpy as np
 
@@ -52,11 +52,6 @@ def segment_distance(points: np.ndarray, segment: np.ndarray) -> np.ndarray:
     den = max(float(ab @ ab), 1e-12)
     t = np.clip(ap @ ab / den, 0.0, 1.0)
     return np.hypot(ap[:, 0] - t * ab[0], ap[:, 1] - t * ab[1])
-
-
-# The grids ClearanceGrid.shared last returned, by map and settings, the oldest first.
-_RECENT: OrderedDict[tuple[bytes, tuple[bytes, ...], float, float, float], ClearanceGrid] = OrderedDict()
-_RECENT_KEPT = 4
 
 
 class ClearanceGrid:
@@ -98,17 +93,9 @@ class ClearanceGrid:
                margin_m: float = 1.0) -> ClearanceGrid:
         """The grid the last few calls with the same map and settings built (read-only: every planner
         of a process on that map shares it), else a new one."""
-        seg = np.ascontiguousarray(segments, dtype=float).reshape(-1, 4)
-        key = (seg.tobytes(), tuple(np.ascontiguousarray(p, dtype=float).tobytes() for p in polygons),
-               float(cell_m), float(cap_m), float(margin_m))
-        grid = _RECENT.get(key)
-        if grid is None:
-            grid = _RECENT[key] = cls(seg, polygons, cell_m, cap_m, margin_m)
-            while len(_RECENT) > _RECENT_KEPT:
-                _RECENT.popitem(last=False)
-        else:
-            _RECENT.move_to_end(key)
-        return grid
+        return _shared(np.ascontiguousarray(segments, dtype=float).tobytes(),
+                       tuple(np.ascontiguousarray(p, dtype=float).tobytes() for p in polygons),
+                       float(cell_m), float(cap_m), float(margin_m))
 
     def window(self, lo: np.ndarray, hi: np.ndarray) -> tuple[int, int, int, int]:
         """(x0, x1, y0, y1) cell index bounds (end exclusive) of the cells whose centres lie in [lo, hi]."""
@@ -178,3 +165,11 @@ class ClearanceGrid:
         near = np.full(wx * wy, np.inf)
         np.minimum.at(near, flat.ravel(), d2.ravel())
         return near.reshape(wy, wx)[pad:pad + y1 - y0, pad:pad + x1 - x0]
+
+
+@functools.lru_cache(maxsize=4)
+def _shared(segments: bytes, polygons: tuple[bytes, ...], cell_m: float, cap_m: float, margin_m: float) -> ClearanceGrid:
+    """`ClearanceGrid.shared` of a map given as the bytes of its float arrays (segments N x 4,
+    polygons K x 2 each), kept for the last few."""
+    return ClearanceGrid(np.frombuffer(segments).reshape(-1, 4),
+                         [np.frombuffer(p).reshape(-1, 2) for p in polygons], cell_m, cap_m, margin_m)

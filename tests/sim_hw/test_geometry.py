@@ -349,3 +349,14 @@ def test_a_segment_all_but_parallel_to_a_slab_is_judged_as_the_parallel_one() ->
     for theta in (2.2e-311, 0.0):
         assert footprint_clearance(build_surfaces(segments), FP, (0.0, 0.0, theta)) == (0.0, "along")
         assert _clearance_one_end_and_slab_at_a_time(segments, FP, (0.0, 0.0, theta)) == (0.0, "along")
+
+
+def test_the_same_surfaces_are_built_once_and_cannot_be_changed() -> None:
+    segments = [wall(2.0, -5.0, 2.0, 5.0, "east"), wall(2.0, 5.0, -3.0, 5.0, "north")]
+    a = build_surfaces(segments, [(0.0, 1.0, 0.3, "person")])
+    b = build_surfaces(list(segments), [(0.0, 1.0, 0.3, "person")])
+    assert a is b
+    assert build_surfaces(segments, [(0.0, 1.0, 0.3, "child")]) is not a  # a name is part of a surface
+    with pytest.raises(ValueError):
+        a.x1[0] = 9.0
+    assert a.edge_names == ("east", "east", "north")  # a free end, the corner (its first wall's), a free end

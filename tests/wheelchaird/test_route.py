@@ -421,3 +421,17 @@ def test_a_skipped_replan_is_one_whose_echoes_change_neither_the_best_cost_nor_t
             wrong_if_kept += best < now * (1 - 1e-9) or now > route.basis.cost * (1 + 1e-9) or fits != route.fits
     assert min(seen.values()) > 0, seen
     assert wrong_if_kept > 0
+
+
+def test_planners_on_one_map_share_one_read_only_grid_equal_to_a_fresh_one() -> None:
+    from wheelchaird.route_grid import ClearanceGrid  # noqa: PLC0415
+
+    seg = np.asarray(_segments(ROOM, [BOX]), dtype=float).reshape(-1, 4)
+    a, b = RoutePlanner(seg, [BOX]), RoutePlanner(seg.copy(), [np.array(BOX)])
+    assert a.grid is b.grid  # the same map and settings: built once
+    fresh = ClearanceGrid(seg, [BOX], a.grid.cell_m, a.grid.cap_m)
+    assert np.array_equal(a.grid.clearance, fresh.clearance) and np.array_equal(a.grid.origin, fresh.origin)
+    with pytest.raises(ValueError):
+        a.grid.clearance[0, 0] = 0.0  # shared: no planner may change it
+    moved = RoutePlanner(seg + 0.5, [np.array(BOX) + 0.5])
+    assert moved.grid is not a.grid
